@@ -1,0 +1,1 @@
+"""nashteam shared core: world model, game, solvers, messages and keys."""
