@@ -1,0 +1,83 @@
+"""The `nashteam` command: one entry point, one subcommand per role or tool.
+
+Each subcommand lives in its own module exposing `configure(parser)` and
+`run(args) -> int`; this module only dispatches. Errors the user can fix are printed
+as one clear message with exit status 2, never as a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+__all__ = ["main", "SUBCOMMANDS"]
+
+# name -> (module, one-line help)
+SUBCOMMANDS: dict[str, tuple[str, str]] = {
+    "plan": ("shared.plancli", "play the logical simulator and print the operator table"),
+    "solve": ("shared.solvecli", "solve one stage input file and print its digests"),
+    "world": ("shared.worldcli", "validate and list world files"),
+    "worldsim": ("worldsim.cli", "run the physics, sensing and localisation process"),
+    "agent": ("agent.cli", "run one robot: behaviour controller and planner replica"),
+    "coordinator": ("coordinator.cli", "run the thin coordinator"),
+    "run": ("shared.launch", "run a whole team: worldsim, coordinator and one agent per robot"),
+}
+
+
+class UsageError(Exception):
+    """A command line or input the user can fix; printed without a traceback, exit 2."""
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str):
+        self.print_usage(sys.stderr)
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
+
+
+def build_parser(only: str | None = None) -> argparse.ArgumentParser:
+    p = _Parser(prog="nashteam", description="Game-theoretic multi-robot exploration over Zenoh.")
+    sub = p.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    for name, (spec, help_) in SUBCOMMANDS.items():
+        sp = sub.add_parser(name, help=help_, description=help_)
+        if only is None or only == name:
+            try:
+                mod = importlib.import_module(spec)
+            except ModuleNotFoundError as e:
+                if e.name != spec:
+                    raise
+                continue  # a role not built yet
+            mod.configure(sp)
+            sp.set_defaults(_spec=spec)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    only = argv[0] if argv and argv[0] in SUBCOMMANDS else None
+    p = build_parser(only)
+    args = p.parse_args(argv)
+    if not getattr(args, "_spec", None):
+        p.print_help(sys.stderr)
+        return 2
+    mod = importlib.import_module(args._spec)
+    from shared.worldfile import WorldError
+
+    try:
+        return int(mod.run(args) or 0)
+    except WorldError as e:
+        print(f"nashteam {args.command}: invalid world:", file=sys.stderr)
+        for issue in e.issues:
+            print(f"  {issue}", file=sys.stderr)
+        return 2
+    except UsageError as e:
+        print(f"nashteam {args.command}: error: {e}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

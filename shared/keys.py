@@ -1,0 +1,158 @@
+"""Every Zenoh key expression of the system, built here and nowhere else.
+
+Tree (team names and ids are `[a-z0-9_-]`):
+
+    nashteam/<team>/stage                        coordinator -> all    stage input, whole
+    nashteam/<team>/agent/<id>/status            agent -> all          stage, vertex, action, digests
+    nashteam/<team>/agent/<id>/event             agent -> coordinator  done | failed, stage, vertex
+    nashteam/<team>/world/robot/<id>/pose        worldsim -> all       t, x, y, theta, vertex
+    nashteam/<team>/world/robot/<id>/scan        worldsim -> agent     t, tick, 8 ranges
+    nashteam/<team>/world/robot/<id>/cmd         agent -> worldsim     tick, v, omega
+    nashteam/<team>/world/door/<door>            worldsim -> all       open | closed
+    nashteam/<team>/world/control/<verb>         operator -> worldsim  door open/close, pause
+    nashteam/<team>/alive/<role>[/<id>]          liveliness tokens
+    nashteam/<team>/end                          coordinator -> all    the run's end and summary
+    queryables: nashteam/<team>/state, nashteam/<team>/agent/<id>/state,
+                nashteam/<team>/world/state
+"""
+
+from __future__ import annotations
+
+import re
+
+__all__ = [
+    "ROOT", "ID_RE", "check_id", "team_root", "team_all", "stage", "end", "status", "event",
+    "agent_state", "state", "world_state", "pose", "scan", "cmd", "door", "control",
+    "alive", "all_status", "all_events", "all_poses", "all_scans", "all_cmds", "all_doors",
+    "all_control", "all_alive", "parse_robot", "parse_door", "parse_alive",
+]
+
+ROOT = "nashteam"
+ID_RE = re.compile(r"^[a-z0-9_-]{1,64}$")
+
+
+def check_id(x: str | int, what: str = "id") -> str:
+    """A key chunk, validated: [a-z0-9_-]{1,64}."""
+    s = str(x)
+    if not ID_RE.match(s):
+        raise ValueError(f"{what} {s!r} is not made of [a-z0-9_-]")
+    return s
+
+
+def team_root(team: str) -> str:
+    return f"{ROOT}/{check_id(team, 'team')}"
+
+
+def team_all(team: str) -> str:
+    return f"{team_root(team)}/**"
+
+
+def stage(team: str) -> str:
+    return f"{team_root(team)}/stage"
+
+
+def end(team: str) -> str:
+    return f"{team_root(team)}/end"
+
+
+def status(team: str, robot: int | str) -> str:
+    return f"{team_root(team)}/agent/{check_id(robot, 'robot')}/status"
+
+
+def event(team: str, robot: int | str) -> str:
+    return f"{team_root(team)}/agent/{check_id(robot, 'robot')}/event"
+
+
+def agent_state(team: str, robot: int | str) -> str:
+    return f"{team_root(team)}/agent/{check_id(robot, 'robot')}/state"
+
+
+def state(team: str) -> str:
+    return f"{team_root(team)}/state"
+
+
+def world_state(team: str) -> str:
+    return f"{team_root(team)}/world/state"
+
+
+def pose(team: str, robot: int | str) -> str:
+    return f"{team_root(team)}/world/robot/{check_id(robot, 'robot')}/pose"
+
+
+def scan(team: str, robot: int | str) -> str:
+    return f"{team_root(team)}/world/robot/{check_id(robot, 'robot')}/scan"
+
+
+def cmd(team: str, robot: int | str) -> str:
+    return f"{team_root(team)}/world/robot/{check_id(robot, 'robot')}/cmd"
+
+
+def door(team: str, door_id: str) -> str:
+    return f"{team_root(team)}/world/door/{check_id(door_id, 'door')}"
+
+
+def control(team: str, verb: str) -> str:
+    return f"{team_root(team)}/world/control/{check_id(verb, 'verb')}"
+
+
+def alive(team: str, role: str, ident: int | str | None = None) -> str:
+    base = f"{team_root(team)}/alive/{check_id(role, 'role')}"
+    return base if ident is None else f"{base}/{check_id(ident, 'id')}"
+
+
+def all_status(team: str) -> str:
+    return f"{team_root(team)}/agent/*/status"
+
+
+def all_events(team: str) -> str:
+    return f"{team_root(team)}/agent/*/event"
+
+
+def all_poses(team: str) -> str:
+    return f"{team_root(team)}/world/robot/*/pose"
+
+
+def all_scans(team: str) -> str:
+    return f"{team_root(team)}/world/robot/*/scan"
+
+
+def all_cmds(team: str) -> str:
+    return f"{team_root(team)}/world/robot/*/cmd"
+
+
+def all_doors(team: str) -> str:
+    return f"{team_root(team)}/world/door/*"
+
+
+def all_control(team: str) -> str:
+    return f"{team_root(team)}/world/control/**"
+
+
+def all_alive(team: str) -> str:
+    return f"{team_root(team)}/alive/**"
+
+
+def parse_robot(key: str) -> int | None:
+    """The robot id in .../agent/<id>/... or .../world/robot/<id>/..., else None."""
+    parts = str(key).split("/")
+    for marker in ("agent", "robot"):
+        if marker in parts:
+            i = parts.index(marker)
+            if i + 1 < len(parts) and parts[i + 1].isdigit():
+                return int(parts[i + 1])
+    return None
+
+
+def parse_door(key: str) -> str | None:
+    parts = str(key).split("/")
+    if len(parts) >= 5 and parts[-2] == "door":
+        return parts[-1]
+    return None
+
+
+def parse_alive(key: str) -> tuple[str, str | None] | None:
+    """(role, id) of a liveliness key nashteam/<team>/alive/<role>[/<id>]."""
+    parts = str(key).split("/")
+    if len(parts) >= 4 and parts[2] == "alive":
+        return parts[3], parts[4] if len(parts) > 4 else None
+    return None

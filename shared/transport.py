@@ -1,0 +1,87 @@
+"""The one place that builds Zenoh configs and opens sessions (an adapter at the edge).
+
+Every process takes the same flags, with the meaning Zenoh's own tools give them:
+`--mode`, `--connect`, `--listen`, `--zenoh-config FILE`, plus `--team` and `--lease-ms`.
+Multicast scouting is off unless a config file turns it on: endpoints are explicit.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from dataclasses import dataclass, field
+
+__all__ = ["ZenohArgs", "add_zenoh_args", "zenoh_args", "make_config", "open_session"]
+
+DEFAULT_LEASE_MS = 2000
+
+
+@dataclass(frozen=True, slots=True)
+class ZenohArgs:
+    """How a process joins the Zenoh network."""
+
+    team: str = "default"
+    mode: str = "peer"
+    connect: tuple[str, ...] = ()
+    listen: tuple[str, ...] = ()
+    config_file: str | None = None
+    lease_ms: int = DEFAULT_LEASE_MS
+    extra: dict = field(default_factory=dict)
+
+
+def add_zenoh_args(p: argparse.ArgumentParser) -> None:
+    """Add the common Zenoh flags to a subcommand's parser."""
+    g = p.add_argument_group("zenoh")
+    g.add_argument("--team", default="default", help="team name: the key prefix nashteam/<team>")
+    g.add_argument("--mode", choices=("peer", "client", "router"), default=None,
+                   help="zenoh session mode (default: peer, or the config file's)")
+    g.add_argument("--connect", "-e", action="append", default=[], metavar="ENDPOINT",
+                   help="endpoint to connect to, e.g. tcp/127.0.0.1:7447 (repeatable)")
+    g.add_argument("--listen", "-l", action="append", default=[], metavar="ENDPOINT",
+                   help="endpoint to listen on, e.g. tcp/127.0.0.1:7448 (repeatable)")
+    g.add_argument("--zenoh-config", default=None, metavar="FILE",
+                   help="a Zenoh JSON5 config file; the flags above override it")
+    g.add_argument("--lease-ms", type=int, default=None,
+                   help=f"transport lease in ms: how fast a hung peer is declared gone "
+                        f"(default {DEFAULT_LEASE_MS})")
+
+
+def zenoh_args(ns: argparse.Namespace) -> ZenohArgs:
+    from shared.keys import check_id
+    check_id(ns.team, "team")
+    return ZenohArgs(team=ns.team, mode=ns.mode or ("peer" if not ns.zenoh_config else ""),
+                     connect=tuple(ns.connect), listen=tuple(ns.listen),
+                     config_file=ns.zenoh_config,
+                     lease_ms=ns.lease_ms if ns.lease_ms is not None else
+                     (DEFAULT_LEASE_MS if not ns.zenoh_config else 0))
+
+
+def make_config(z: ZenohArgs):
+    """A zenoh.Config from a file (if any) with the flags laid over it."""
+    import zenoh
+
+    c = zenoh.Config.from_file(z.config_file) if z.config_file else zenoh.Config()
+    if not z.config_file:
+        c.insert_json5("scouting/multicast/enabled", "false")
+    if z.mode:
+        c.insert_json5("mode", json.dumps(z.mode))
+    if z.connect:
+        c.insert_json5("connect/endpoints", json.dumps(list(z.connect)))
+    if z.listen:
+        c.insert_json5("listen/endpoints", json.dumps(list(z.listen)))
+    elif not z.config_file and z.mode in ("peer", ""):
+        # never listen on every interface by default
+        c.insert_json5("listen/endpoints", json.dumps(["tcp/127.0.0.1:0"]))
+    if z.lease_ms:
+        c.insert_json5("transport/link/tx/lease", json.dumps(z.lease_ms))
+        c.insert_json5("transport/link/tx/keep_alive", json.dumps(4))
+    for k, v in z.extra.items():
+        c.insert_json5(k, json.dumps(v))
+    return c
+
+
+def open_session(z: ZenohArgs):
+    """Open a Zenoh session (close it: use it in a `with` block)."""
+    import zenoh
+
+    return zenoh.open(make_config(z))
