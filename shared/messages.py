@@ -132,6 +132,7 @@ class Stage(Message):
     stage: int
     reason: str
     input: bytes
+    tick: int = 0
 
     def validate(self) -> None:
         _nonneg(self.epoch, "epoch")
@@ -164,6 +165,9 @@ class Status(Message):
     solution_digest: str
     visited: tuple[str, ...]
     mode: str = "run"
+    distance: float = 0.0
+    energy: float = 0.0
+    plan_ms: float = 0.0
 
     def validate(self) -> None:
         _positive_id(self.robot)
