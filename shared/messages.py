@@ -74,6 +74,8 @@ class Scan(Message):
     y: float
     theta: float
     vertex: str
+    epoch: int = 0  # the newest (epoch, stage) of the cmds that produced this tick
+    stage: int = 0
 
     def validate(self) -> None:
         _positive_id(self.robot)
@@ -91,6 +93,8 @@ class Cmd(Message):
     tick: int
     vel: float
     omega: float
+    epoch: int = 0  # the stage the agent acted under
+    stage: int = 0
 
     def validate(self) -> None:
         _positive_id(self.robot)
