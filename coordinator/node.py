@@ -1,0 +1,330 @@
+"""The coordinator's Zenoh adapter: channels in, `CoordinatorState` in the middle, stages out.
+
+One loop thread drains every channel (liveliness, poses, events, statuses, state
+queries); no logic runs in Zenoh callbacks. Each stage the state machine emits is
+appended to the stage log (fsync) and only then published. The loop waits on the stop
+event, so SIGINT/SIGTERM end it within a few milliseconds; the session (and with it the
+liveliness token) is closed on every path.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+import threading
+import time
+from collections import Counter
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable
+
+import msgpack
+
+from coordinator.log import StageLog
+from coordinator.state import SENDER, CoordinatorState, NewStage, Report, RunEnd
+from shared import keys
+from shared.messages import DecodeError, DropCounter, Event, Pose, Stage, Status, decode, encode
+from shared.runtime import announce_ready
+from shared.transport import ZenohArgs, open_session
+from shared.world import World
+
+__all__ = ["CoordinatorConfig", "Coordinator", "run"]
+
+_IDLE_WAIT = 0.005  # s between drains when nothing arrived
+_END_LINGER = 0.3  # s to let the End sample leave before the session closes
+
+
+@dataclass(frozen=True, slots=True)
+class CoordinatorConfig:
+    """Everything `run` needs, parsed from the command line."""
+
+    world: World
+    zenoh: ZenohArgs
+    log: Path
+    summary: Path
+    robots: int | None = None
+    settle: float = 0.5  # s after a restart before the first stage may form
+    query_timeout: float = 1.0  # s to wait for agents' state replies after a restart
+    game: str = "team"
+    energy: str = "physical"
+    planner: str = "game"
+
+
+@dataclass
+class _Run:
+    wall0: float = field(default_factory=time.monotonic)
+    last_stage_msg: bytes | None = None
+    last_end_msg: bytes | None = None
+    agent_replies: dict[int, dict] = field(default_factory=dict)
+
+
+class Coordinator:
+    """One coordinator process's life: open, declare, loop, end or stop, close."""
+
+    def __init__(self, cfg: CoordinatorConfig, stop: threading.Event,
+                 out: Callable[[str], None] | None = None):
+        self.cfg = cfg
+        self.stop = stop
+        self.out = out or (lambda s: print(s, flush=True))
+        self.team = cfg.zenoh.team
+        self.drops = DropCounter()
+        self.run_info = _Run()
+        self.log = StageLog(cfg.log)
+        rp = self.log.replayed
+        for w in rp.warnings:
+            print(f"coordinator: warning: {w}", file=sys.stderr, flush=True)
+        self.restart = bool(rp.records) and not rp.ended
+        now = time.monotonic()
+        self.state = CoordinatorState(
+            cfg.world, self.team, cfg.robots, epoch=rp.epoch + 1, next_stage=rp.stage + 1,
+            visited=rp.visited if self.restart else None,
+            beliefs=rp.beliefs if self.restart else None, restart=self.restart,
+            settle=cfg.settle, now=now, game=cfg.game, energy=cfg.energy, planner=cfg.planner)
+        if self.restart:
+            self.state.held = True  # until the agents' visited sets are merged
+
+    # ---- the loop -----------------------------------------------------------
+
+    def run(self) -> int:
+        import zenoh
+        from zenoh.handlers import FifoChannel, RingChannel
+
+        t = self.team
+        try:
+            with open_session(self.cfg.zenoh) as s:
+                pub_kw = dict(express=True, reliability=zenoh.Reliability.RELIABLE,
+                              congestion_control=zenoh.CongestionControl.BLOCK,
+                              encoding="application/msgpack")
+                self._stage_pub = s.declare_publisher(keys.stage(t), **pub_kw)
+                self._end_pub = s.declare_publisher(keys.end(t), **pub_kw)
+                alive = s.liveliness().declare_subscriber(keys.all_alive(t), FifoChannel(1024),
+                                                          history=True)
+                poses = s.declare_subscriber(keys.all_poses(t), RingChannel(4096))
+                events = s.declare_subscriber(keys.all_events(t), FifoChannel(1024))
+                statuses = s.declare_subscriber(keys.all_status(t), RingChannel(1024))
+                queries = s.declare_queryable(keys.state(t), FifoChannel(64))
+                token = s.liveliness().declare_token(keys.alive(t, SENDER))
+                pending = self._query_agents(s, FifoChannel) if self.restart else []
+                self.query_deadline = time.monotonic() + self.cfg.query_timeout
+                announce_ready("coordinator", team=t, epoch=self.state.epoch,
+                               next_stage=self.state.next_stage, restart=int(self.restart),
+                               log=self.cfg.log)
+                try:
+                    return self._loop(alive, poses, events, statuses, queries, pending)
+                finally:
+                    token.undeclare()
+        finally:
+            self.log.close()
+
+    def _loop(self, alive, poses, events, statuses, queries, pending) -> int:
+        st = self.state
+        while not self.stop.is_set():
+            busy = False
+            now = time.monotonic()
+            for smp in _drain(alive):
+                busy = True
+                self._emit(self._on_alive(smp, now))
+            for smp in _drain(poses):
+                busy = True
+                msg = self._decode(smp, Pose, "pose")
+                if msg is not None:
+                    self._emit(st.on_pose(msg, now, keys.parse_robot(str(smp.key_expr))))
+            for smp in _drain(events):
+                busy = True
+                msg = self._decode(smp, Event, "event")
+                if msg is not None:
+                    self._emit(st.on_event(msg, now, keys.parse_robot(str(smp.key_expr))))
+            for smp in _drain(statuses):
+                busy = True
+                msg = self._decode(smp, Status, "status")
+                if msg is not None:
+                    self._emit(st.on_status(msg, now, keys.parse_robot(str(smp.key_expr))))
+            if pending:
+                busy |= self._poll_agents(pending, now)
+            for q in _drain(queries):
+                busy = True
+                self._answer(q)
+            self._emit(st.on_tick(time.monotonic()))
+            if st.ended is not None:
+                self._finish(st.ended)
+                return 0
+            if not busy:
+                self.stop.wait(_IDLE_WAIT)
+        self._write_summary("stopped")
+        self.out(f"STOP stages={st.stages_sent} visited={len(st.visited)}/{len(st.goal)}")
+        return 0
+
+    # ---- inputs -------------------------------------------------------------
+
+    def _on_alive(self, smp, now: float):
+        import zenoh
+
+        parsed = keys.parse_alive(str(smp.key_expr))
+        if parsed is None:
+            return []
+        role, ident = parsed
+        put = smp.kind == zenoh.SampleKind.PUT
+        if role == "worldsim":
+            return self.state.on_worldsim(put, now)
+        if role == "agent" and ident is not None:
+            return self.state.on_join(ident, now) if put else self.state.on_leave(ident, now)
+        return []
+
+    def _decode(self, smp, kind, what: str):
+        try:
+            return decode(smp.payload.to_bytes(), kind)
+        except DecodeError:
+            self.drops.drop(f"{what}_decode")
+            return None
+
+    def _query_agents(self, s, FifoChannel) -> list:
+        """Ask every world robot's agent for its state (restart recovery)."""
+        out = []
+        for r in sorted(self.state.world_ids):
+            out.append((r, s.get(keys.agent_state(self.team, r), FifoChannel(16),
+                                 timeout=self.cfg.query_timeout)))
+        return out
+
+    def _poll_agents(self, pending: list, now: float) -> bool:
+        import zenoh
+
+        busy = False
+        for item in list(pending):
+            r, h = item
+            while True:
+                try:
+                    reply = h.try_recv()
+                except zenoh.ZError:  # the query is over
+                    pending.remove(item)
+                    break
+                if reply is None:
+                    break
+                busy = True
+                self._on_agent_reply(r, reply, now)
+        if not pending or now > self.query_deadline + 0.5:
+            pending.clear()
+            self.state.release()
+            self.out(f"RECOVER agents={sorted(self.run_info.agent_replies)} "
+                     f"visited={len(self.state.visited)}/{len(self.state.goal)}")
+        return busy
+
+    def _on_agent_reply(self, r: int, reply, now: float) -> None:
+        ok = reply.ok
+        if ok is None:
+            self.drops.drop("agent_state_error")
+            return
+        try:
+            d = msgpack.unpackb(ok.payload.to_bytes(), raw=False)
+            visited = d["visited"]
+            if not isinstance(visited, list):
+                raise TypeError("visited")
+        except Exception:  # any malformed reply: counted, never fatal
+            self.drops.drop("agent_state_decode")
+            return
+        self.run_info.agent_replies[r] = {"epoch": d.get("epoch"), "stage": d.get("stage"),
+                                          "visited": [v for v in visited if isinstance(v, str)]}
+        self._emit(self.state.merge_visited(visited, now))
+
+    # ---- outputs ------------------------------------------------------------
+
+    def _emit(self, outputs) -> None:
+        for o in outputs:
+            if isinstance(o, NewStage):
+                si = o.input
+                self.log.append_stage(si, o.reason, o.tick)  # durable before it is sent
+                msg = encode(Stage(sender=SENDER, epoch=si.epoch, stage=si.stage,
+                                   reason=o.reason, input=si.encode(), tick=o.tick))
+                self.run_info.last_stage_msg = msg
+                self._stage_pub.put(msg)
+                self.out(f"STAGE {si.epoch}.{si.stage} reason={o.reason} "
+                         f"members={','.join(str(m.robot) for m in si.members)} "
+                         f"visited={len(si.visited)}/{len(si.goal)} tick={o.tick} "
+                         f"digest={o.digest[:12]}")
+            elif isinstance(o, Report):
+                d = o.detail
+                self.out(f"DISAGREE {d['kind']} stage={d['epoch']}.{d['stage']} "
+                         f"robots={','.join(map(str, d['robots']))}")
+            elif isinstance(o, RunEnd):
+                pass  # handled by the loop (_finish), after the outputs before it
+
+    def _finish(self, ended: RunEnd) -> None:
+        e = ended.end
+        self.log.append_end(e.epoch, e.stage, e.status, e.visited, e.unreachable)
+        msg = encode(e)
+        self.run_info.last_end_msg = msg
+        self._end_pub.put(msg)
+        self._write_summary(e.status)
+        extra = f" unreachable={','.join(e.unreachable)}" if e.unreachable else ""
+        self.out(f"END status={e.status} stages={self.state.stages_sent} "
+                 f"visited={len(e.visited)}/{len(self.state.goal)}{extra}")
+        self.stop.wait(_END_LINGER)
+
+    def snapshot(self) -> dict:
+        d = self.state.snapshot()
+        drops = Counter(d["drops"])
+        drops.update(self.drops.snapshot())
+        d["drops"] = dict(drops)
+        d["log"] = str(self.cfg.log)
+        d["restart"] = self.restart
+        d["agent_replies"] = {str(k): v for k, v in self.run_info.agent_replies.items()}
+        d["stage_msg"] = self.run_info.last_stage_msg  # the newest Stage message, whole
+        d["end_msg"] = self.run_info.last_end_msg
+        return d
+
+    def _answer(self, q) -> None:
+        try:
+            q.reply(keys.state(self.team), msgpack.packb(self.snapshot(), use_bin_type=True),
+                    encoding="application/msgpack")
+        except Exception as e:  # a query that went away must not stop the loop
+            self.drops.drop("query_reply_failed")
+            print(f"coordinator: state reply failed: {e}", file=sys.stderr, flush=True)
+        finally:
+            q.drop()
+
+    def summary(self, status: str) -> dict:
+        st = self.state
+        sim = (st.t_last - st.t_first) if st.t_first is not None and st.t_last is not None else 0.0
+        snap = self.snapshot()
+        return {
+            "team": self.team, "world": st.world.name, "status": status,
+            "epoch": st.epoch, "last_stage": snap["stage"], "stages": st.stages_sent,
+            "reasons": dict(st.reasons), "sim_time": sim,
+            "wall_time": time.monotonic() - self.run_info.wall0,
+            "robots": {r: {"distance": v.distance, "energy": v.energy, "plan_ms": v.plan_ms,
+                           "alive": v.alive} for r, v in ((str(k), v) for k, v in st.robots.items())},
+            "visited": list(st.visited_ordered), "goal": list(st.goal),
+            "unreachable": snap["unreachable"], "disagreements": snap["disagreements"],
+            "drops": snap["drops"], "ignored_ids": snap["ignored_ids"], "log": str(self.cfg.log),
+        }
+
+    def _write_summary(self, status: str) -> None:
+        p = self.cfg.summary
+        try:
+            p.parent.mkdir(parents=True, exist_ok=True)
+            tmp = p.with_name(p.name + ".tmp")
+            tmp.write_text(json.dumps(self.summary(status), indent=2, sort_keys=True) + "\n",
+                           encoding="utf-8")
+            os.replace(tmp, p)
+        except OSError as e:
+            print(f"coordinator: cannot write summary {p}: {e}", file=sys.stderr, flush=True)
+
+
+def _drain(ch, limit: int = 4096):
+    """Everything waiting in a channel now (at most `limit`), without blocking."""
+    import zenoh
+
+    for _ in range(limit):
+        try:
+            x = ch.try_recv()
+        except zenoh.ZError:
+            return
+        if x is None:
+            return
+        yield x
+
+
+def run(cfg: CoordinatorConfig, stop: threading.Event,
+        out: Callable[[str], None] | None = None) -> int:
+    """Run the coordinator until the End or the stop event; 0 on both."""
+    return Coordinator(cfg, stop, out).run()

@@ -1,0 +1,472 @@
+"""The coordinator's pure state machine: inputs in, stages / end / reports out.
+
+No Zenoh, no clock, no I/O: every input method takes the current time `now` (seconds,
+any monotonic origin) and returns a list of outputs, which the adapter (`node.py`)
+logs and broadcasts in order. The rules are those of docs/protocol.md:
+
+- members are the alive agents whose id is a world robot (other ids are ignored and
+  counted); a member takes part in a stage only once worldsim has sent its pose;
+- stage 1 (reason `start`) forms when the expected robots (the world's first N ids) are
+  all members with poses and worldsim is alive; after a restart (a replayed log) the
+  first stage (reason `restart`) forms when worldsim is alive, at least one member is
+  alive, every member has a pose and `settle` seconds have passed since start;
+- stage n+1 forms on the first `done` / `failed` / `vertex` event of stage n from one
+  of its members (duplicates, stale or future stage ids, non-members and events whose
+  key names another robot are ignored and counted), and when a robot joins (once it
+  has a pose) or a stage member leaves;
+- visited grows by every goal sector a member's pose (or own event) has been in;
+- a `failed` event naming door D sets o_D := o_D / 4, and below 0.01 to 0;
+- the run ends when visited ⊇ goal (`complete`) or when no unexplored goal sector is
+  reachable from any member's vertex under the current beliefs (`unreachable`);
+- every member's `Status` for the current stage must carry the digest of the stage
+  sent, and all members the same solution digest; disagreements are recorded.
+"""
+
+from __future__ import annotations
+
+from collections import Counter
+from dataclasses import dataclass, field
+
+from shared.messages import End, Event, Pose, Status
+from shared.model import INF, Model
+from shared.quant import qprob, unqprob
+from shared.stage import Member, StageInput, default_beliefs, world_digest
+from shared.world import Point, World
+
+__all__ = [
+    "NewStage", "RunEnd", "Report", "Output", "RobotView", "CoordinatorState",
+    "COMPLETE", "UNREACHABLE", "BELIEF_FLOOR", "BELIEF_FACTOR", "SENDER",
+]
+
+COMPLETE, UNREACHABLE = "complete", "unreachable"
+BELIEF_FACTOR = 4  # o := o / 4 on a failed event naming the door
+BELIEF_FLOOR = 0.01  # below this a door is known closed (o = 0)
+SENDER = "coordinator"
+
+
+@dataclass(frozen=True, slots=True)
+class NewStage:
+    """A stage to append to the log, then broadcast."""
+
+    input: StageInput
+    reason: str
+    tick: int
+
+    @property
+    def digest(self) -> str:
+        return self.input.digest()
+
+
+@dataclass(frozen=True, slots=True)
+class RunEnd:
+    """The run is over: publish `end`, write the summary, exit 0."""
+
+    end: End
+
+
+@dataclass(frozen=True, slots=True)
+class Report:
+    """Something worth a line on stdout (digest disagreement, ...)."""
+
+    kind: str
+    detail: dict
+
+
+Output = NewStage | RunEnd | Report
+
+
+@dataclass(slots=True)
+class RobotView:
+    """What the coordinator knows about one world robot."""
+
+    robot: int
+    alive: bool = False
+    pose: Pose | None = None
+    distance: float = 0.0
+    energy: float = 0.0
+    plan_ms: float = 0.0
+    status_stage: tuple[int, int] | None = None
+    action: str = ""
+
+
+@dataclass(slots=True)
+class _StageChecks:
+    """Digests seen from members' statuses for the current stage."""
+
+    inputs: dict[int, str] = field(default_factory=dict)
+    solutions: dict[int, str] = field(default_factory=dict)
+    reported_input: set[int] = field(default_factory=set)
+    reported_solution: bool = False
+
+
+class CoordinatorState:
+    """Membership, poses, visited set, door beliefs and the stage counter of one run."""
+
+    def __init__(self, world: World, team: str = "default", robots: int | None = None, *,
+                 epoch: int = 1, next_stage: int = 1, visited: tuple[str, ...] | None = None,
+                 beliefs: dict[str, int] | None = None, restart: bool = False,
+                 settle: float = 0.5, now: float = 0.0, game: str = "team",
+                 energy: str = "physical", planner: str = "game"):
+        ids = [r.id for r in world.robots]
+        n = len(ids) if robots is None else robots
+        if not 1 <= n <= len(ids):
+            raise ValueError(f"--robots {n}: world {world.name!r} has {len(ids)} robots")
+        self.world = world
+        self.team = team
+        self.expected: tuple[int, ...] = tuple(ids[:n])
+        self.world_ids = frozenset(ids)
+        self.world_digest = world_digest(world)
+        self.order = [s.id for s in world.sectors]
+        self.vertex_ids = frozenset(self.order) | {d.id for d in world.doors}
+        self.goal: tuple[str, ...] = tuple(world.goal)
+        self._goal_set = frozenset(self.goal)
+        self.epoch = epoch
+        self.next_stage = next_stage
+        self.restart = restart
+        self.settle = settle
+        self.started_at = now
+        self.game, self.energy, self.planner = game, energy, planner
+        self.visited: set[str] = set(v for v in (visited or ()) if v in self._goal_set)
+        self.beliefs: dict[str, int] = dict(default_beliefs(world))
+        if beliefs:
+            self.beliefs.update({d: p for d, p in beliefs.items() if d in self.beliefs})
+        self.robots: dict[int, RobotView] = {r: RobotView(r) for r in ids}
+        self.worldsim_alive = False
+        self.current: NewStage | None = None
+        self.stages_sent = 0
+        self.reasons: Counter[str] = Counter()
+        self.drops: Counter[str] = Counter()
+        self.ignored_ids: Counter[str] = Counter()
+        self.disagreements: list[dict] = []
+        self.ended: RunEnd | None = None
+        self.t_first: float | None = None  # simulated time at the first stage of this run
+        self.t_last: float | None = None
+        self._checks = _StageChecks()
+        self._seen_events: set[tuple] = set()
+        self._models: dict[tuple, Model] = {}
+        self.held = False  # the adapter holds the first stage back (restart recovery)
+
+    # ---- inputs -------------------------------------------------------------
+
+    def on_join(self, ident: str, now: float) -> list[Output]:
+        """An agent's liveliness token appeared."""
+        rid = self._robot_id(ident)
+        if rid is None or self.ended:
+            return []
+        rv = self.robots[rid]
+        if rv.alive:
+            return []
+        rv.alive = True
+        if rv.pose is not None:
+            self._visit(rv.pose.vertex)
+        return self._after_membership("join", now)
+
+    def on_leave(self, ident: str, now: float) -> list[Output]:
+        """An agent's liveliness token vanished."""
+        rid = self._robot_id(ident, count=False)
+        if rid is None or self.ended or not self.robots[rid].alive:
+            return []
+        self.robots[rid].alive = False
+        return self._after_membership("leave", now)
+
+    def on_worldsim(self, alive: bool, now: float) -> list[Output]:
+        self.worldsim_alive = alive
+        return self.on_tick(now) if alive else []
+
+    def on_pose(self, pose: Pose, now: float, key_robot: int | None = None) -> list[Output]:
+        """A worldsim pose; `key_robot` is the robot id in the sample's key."""
+        if key_robot is not None and key_robot != pose.robot:
+            self.drops["pose_foreign"] += 1
+            return []
+        if pose.robot not in self.world_ids:
+            self.drops["pose_unknown_robot"] += 1
+            return []
+        if pose.vertex not in self.vertex_ids:
+            self.drops["pose_bad_vertex"] += 1
+            return []
+        if self.ended:
+            return []
+        rv = self.robots[pose.robot]
+        had_pose = rv.pose is not None
+        rv.pose = pose
+        self.t_last = pose.t if self.t_last is None else max(self.t_last, pose.t)
+        grew = rv.alive and self._visit(pose.vertex)
+        if self.current is None:
+            return self.on_tick(now)
+        if rv.alive and not had_pose and not self._in_stage(pose.robot):
+            return self._restage("join", now)
+        if grew:
+            return self._check_end()
+        return []
+
+    def on_event(self, ev: Event, now: float, key_robot: int | None = None) -> list[Output]:
+        """An agent's event: the first done/failed/vertex of the current stage restages."""
+        if key_robot is not None and key_robot != ev.robot or ev.sender != str(ev.robot):
+            self.drops["event_foreign"] += 1
+            return []
+        if ev.robot not in self.world_ids:
+            self.drops["event_unknown_robot"] += 1
+            return []
+        if self.ended:
+            return []
+        if ev.vertex not in self.vertex_ids:
+            self.drops["event_bad_vertex"] += 1
+            return []
+        cur = self.current
+        if cur is None:
+            self.drops["event_future"] += 1
+            return []
+        if not self.robots[ev.robot].alive or not self._in_stage(ev.robot):
+            self.drops["event_not_member"] += 1
+            return []
+        sid = (ev.epoch, ev.stage)
+        cid = (cur.input.epoch, cur.input.stage)
+        seen = (ev.robot, ev.epoch, ev.stage, ev.event)
+        if sid < cid:
+            self.drops["event_duplicate" if seen in self._seen_events else "event_stale"] += 1
+            self._seen_events.add(seen)
+            return []
+        if sid > cid:
+            self.drops["event_future"] += 1
+            return []
+        self._seen_events.add(seen)
+        if ev.event == "failed" and ev.door:
+            if ev.door in self.beliefs:
+                self._drop_belief(ev.door)
+            else:
+                self.drops["event_unknown_door"] += 1
+        self._visit(ev.vertex)
+        return self._restage(ev.event, now, sender=ev)
+
+    def on_status(self, st: Status, now: float, key_robot: int | None = None) -> list[Output]:
+        """An agent's status: its metrics, and the digest checks of the current stage."""
+        if key_robot is not None and key_robot != st.robot or st.sender != str(st.robot):
+            self.drops["status_foreign"] += 1
+            return []
+        if st.robot not in self.world_ids:
+            self.drops["status_unknown_robot"] += 1
+            return []
+        rv = self.robots[st.robot]
+        rv.distance, rv.energy, rv.plan_ms = st.distance, st.energy, st.plan_ms
+        rv.status_stage, rv.action = (st.epoch, st.stage), st.action
+        cur = self.current
+        if self.ended or cur is None or (st.epoch, st.stage) != (cur.input.epoch, cur.input.stage):
+            return []
+        if not self._in_stage(st.robot):
+            return []
+        return self._check_digests(st)
+
+    def on_tick(self, now: float) -> list[Output]:
+        """Time passes: form the first stage when its conditions hold."""
+        if self.ended or self.current is not None or self.held or not self.worldsim_alive:
+            return []
+        posed = [r for r, v in self.robots.items() if v.alive and v.pose is not None]
+        if self.restart:
+            alive = [r for r, v in self.robots.items() if v.alive]
+            if not alive or len(posed) != len(alive) or now - self.started_at < self.settle:
+                return []
+            reason = "restart"
+        else:
+            if any(r not in posed for r in self.expected):
+                return []
+            reason = "start"
+        return self._restage(reason, now)
+
+    def release(self) -> None:
+        """Let the first stage form (the adapter has finished its recovery queries)."""
+        self.held = False
+
+    def merge_visited(self, sectors, now: float = 0.0) -> list[Output]:
+        """Union an agent's reported visited set into ours (restart recovery)."""
+        for s in sectors:
+            if isinstance(s, str):
+                self._visit(s)
+        return [] if self.current is None else self._check_end()
+
+    # ---- queries ------------------------------------------------------------
+
+    @property
+    def members(self) -> tuple[int, ...]:
+        """Alive world robots with a pose, sorted: who the next stage is built from."""
+        return tuple(sorted(r for r, v in self.robots.items() if v.alive and v.pose is not None))
+
+    @property
+    def visited_ordered(self) -> tuple[str, ...]:
+        return tuple(s for s in self.order if s in self.visited)
+
+    def unexplored(self) -> tuple[str, ...]:
+        return tuple(g for g in self.goal if g not in self.visited)
+
+    def model(self) -> Model:
+        key = tuple(sorted(self.beliefs.items()))
+        m = self._models.get(key)
+        if m is None:
+            m = self._models[key] = Model(self.world, {d: unqprob(p) for d, p in self.beliefs.items()})
+        return m
+
+    def reachable(self, vertices) -> tuple[str, ...]:
+        """The unexplored goal sectors some vertex in `vertices` has a path to."""
+        m = self.model()
+        vs = [m.index[v] for v in vertices]
+        return tuple(u for u in self.unexplored() if any(m.dist[v, m.index[u]] != INF for v in vs))
+
+    def snapshot(self) -> dict:
+        """Everything the state queryable and the summary show (msgpack/JSON friendly)."""
+        cur = self.current
+        robots = {}
+        for r, v in self.robots.items():
+            p = v.pose
+            robots[str(r)] = {
+                "alive": v.alive, "expected": r in self.expected, "member": self._in_stage(r),
+                "vertex": p.vertex if p else None, "x": p.x if p else None,
+                "y": p.y if p else None, "tick": p.tick if p else None,
+                "distance": v.distance, "energy": v.energy, "plan_ms": v.plan_ms,
+                "status_stage": list(v.status_stage) if v.status_stage else None,
+                "action": v.action,
+            }
+        return {
+            "team": self.team, "world": self.world.name, "world_digest": self.world_digest,
+            "epoch": self.epoch,
+            "stage": cur.input.stage if cur else None,
+            "reason": cur.reason if cur else None,
+            "tick": cur.tick if cur else None,
+            "stage_digest": cur.digest if cur else None,
+            "members": [m.robot for m in cur.input.members] if cur else [],
+            "expected": list(self.expected),
+            "worldsim_alive": self.worldsim_alive,
+            "robots": robots,
+            "visited": list(self.visited_ordered),
+            "goal": list(self.goal),
+            "beliefs": {d: unqprob(p) for d, p in self.beliefs.items()},
+            "stages_sent": self.stages_sent,
+            "reasons": dict(self.reasons),
+            "disagreements": [dict(d) for d in self.disagreements],
+            "drops": dict(self.drops),
+            "ignored_ids": dict(self.ignored_ids),
+            "status": self.ended.end.status if self.ended else "running",
+            "unreachable": list(self.ended.end.unreachable) if self.ended else [],
+        }
+
+    # ---- rules --------------------------------------------------------------
+
+    def _robot_id(self, ident: str, count: bool = True) -> int | None:
+        try:
+            rid = int(ident)
+        except (TypeError, ValueError):
+            rid = None
+        if rid is None or rid not in self.world_ids or str(rid) != str(ident):
+            if count:
+                self.ignored_ids[str(ident)] += 1
+                self.drops["agent_unknown_id"] += 1
+            return None
+        return rid
+
+    def _in_stage(self, robot: int) -> bool:
+        cur = self.current
+        return cur is not None and any(m.robot == robot for m in cur.input.members)
+
+    def _visit(self, vertex: str) -> bool:
+        if vertex in self._goal_set and vertex not in self.visited:
+            self.visited.add(vertex)
+            return True
+        return False
+
+    def _drop_belief(self, door: str) -> None:
+        o = unqprob(self.beliefs[door]) / BELIEF_FACTOR
+        self.beliefs[door] = 0 if o < BELIEF_FLOOR else qprob(o)
+
+    def _after_membership(self, reason: str, now: float) -> list[Output]:
+        if self.current is None:
+            return self.on_tick(now)
+        in_stage = {m.robot for m in self.current.input.members}
+        if set(self.members) == in_stage:
+            return []  # e.g. a joiner without a pose yet: its first pose restages
+        return self._restage(reason, now)
+
+    def _check_end(self) -> list[Output]:
+        members = self.members
+        if self.ended or (not members and self.unexplored()):
+            return []  # nobody to explore with: wait for a join, do not give up
+        return self._check_end_for(members, None)
+
+    def _end(self, status: str, unreachable: tuple[str, ...]) -> list[Output]:
+        cur = self.current
+        end = End(sender=SENDER, epoch=self.epoch,
+                  stage=cur.input.stage if cur else max(self.next_stage - 1, 0),
+                  status=status, visited=self.visited_ordered, unreachable=tuple(unreachable))
+        self.ended = RunEnd(end)
+        return [self.ended]
+
+    def _restage(self, reason: str, now: float, sender: Event | None = None) -> list[Output]:
+        members = self.members
+        if not members:
+            return []  # no stage without members; the next join forms one
+        ends = self._check_end_for(members, sender)
+        if ends:
+            return ends
+        ms, ticks = [], []
+        for r in members:
+            p = self.robots[r].pose
+            if sender is not None and sender.robot == r:
+                ms.append(Member(r, sender.vertex, sender.x_um, sender.y_um))
+            else:
+                ms.append(Member.at(r, p.vertex, Point(p.x, p.y)))
+            ticks.append(p.tick)
+        stage_no = self.next_stage
+        si = StageInput(team=self.team, epoch=self.epoch, stage=stage_no, world=self.world_digest,
+                        members=tuple(ms), visited=self.visited_ordered, goal=self.goal,
+                        beliefs=tuple((d.id, self.beliefs[d.id]) for d in self.world.doors),
+                        game=self.game, energy=self.energy, planner=self.planner)
+        ns = NewStage(si, reason, max(ticks))
+        self.next_stage += 1
+        self.current = ns
+        self.stages_sent += 1
+        self.reasons[reason] += 1
+        self._checks = _StageChecks()
+        if self.t_first is None:
+            self.t_first = self.t_last
+        return [ns]
+
+    def _check_end_for(self, members, sender: Event | None) -> list[Output]:
+        if self.ended:
+            return []
+        left = self.unexplored()
+        if not left:
+            return self._end(COMPLETE, ())
+        verts = [sender.vertex if sender is not None and sender.robot == r
+                 else self.robots[r].pose.vertex for r in members]
+        if not self.reachable(verts):
+            return self._end(UNREACHABLE, left)
+        return []
+
+    def _check_digests(self, st: Status) -> list[Output]:
+        cur = self.current
+        c = self._checks
+        out: list[Output] = []
+        c.inputs[st.robot] = st.input_digest
+        c.solutions[st.robot] = st.solution_digest
+        if st.input_digest != cur.digest and st.robot not in c.reported_input:
+            c.reported_input.add(st.robot)
+            d = {"kind": "input", "epoch": cur.input.epoch, "stage": cur.input.stage,
+                 "robots": [st.robot], "expected": cur.digest,
+                 "digests": {str(st.robot): st.input_digest}}
+            self.disagreements.append(d)
+            out.append(Report("disagreement", d))
+        if len(set(c.solutions.values())) > 1:
+            groups: dict[str, list[int]] = {}
+            for r, s in sorted(c.solutions.items()):
+                groups.setdefault(s, []).append(r)
+            d = {"kind": "solution", "epoch": cur.input.epoch, "stage": cur.input.stage,
+                 "robots": sorted(c.solutions), "digests": {s: rs for s, rs in groups.items()}}
+            if not c.reported_solution:
+                c.reported_solution = True
+                self.disagreements.append(d)
+                out.append(Report("disagreement", d))
+            else:  # keep the record current as more statuses arrive
+                for i in range(len(self.disagreements) - 1, -1, -1):
+                    old = self.disagreements[i]
+                    if old["kind"] == "solution" and (old["epoch"], old["stage"]) == (
+                            cur.input.epoch, cur.input.stage):
+                        self.disagreements[i] = d
+                        break
+        return out
