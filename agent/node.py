@@ -1,0 +1,327 @@
+"""One robot's process: planner replica + behaviour controller, wired to Zenoh.
+
+Inputs arrive through one inbox (callbacks only enqueue raw samples), drained by a
+single loop that owns all state: stages are planned when they arrive, every scan of
+this robot is answered by exactly one command (lockstep), events are reported once per
+stage. See docs/protocol.md.
+"""
+
+from __future__ import annotations
+
+import math
+import queue
+import threading
+import time
+from dataclasses import dataclass, field
+
+import msgpack
+
+from agent.controller import Controller
+from shared import keys
+from shared.actions import WAIT, Action
+from shared.messages import (Cmd, DecodeError, DropCounter, End, Event, Scan, Stage, Status,
+                             decode, encode)
+from shared.planner import DONE, UNREACHABLE, Planner, PlanError
+from shared.quant import qpos
+from shared.stage import StageInput
+from shared.transport import ZenohArgs, open_session
+from shared.world import Point, World
+
+__all__ = ["AgentConfig", "Agent", "run_agent"]
+
+_SCAN, _STAGE, _END = "scan", "stage", "end"
+
+
+@dataclass(frozen=True, slots=True)
+class AgentConfig:
+    robot: int
+    zenoh: ZenohArgs
+    max_speed: float = 0.5
+    progress_timeout: float = 8.0
+    stage_wait: float = 2.0  # wall seconds a scan may wait for the stage it announces
+    verbose: bool = True
+
+
+@dataclass
+class _Held:
+    """The stage this replica acts on and its own part of the plan."""
+
+    stage: StageInput | None = None
+    sid: tuple[int, int] = (-1, -1)
+    action: Action = WAIT
+    vertex: int = -1
+    label: str = "W()"
+    solution: str = ""
+    reported: bool = False
+    plan_ms: float = 0.0
+
+
+@dataclass
+class _Odometry:
+    last: Point | None = None
+    distance: float = 0.0
+    energy: float = 0.0
+
+
+class Agent:
+    """The agent's state machine; `handle_*` are called by the loop only."""
+
+    def __init__(self, cfg: AgentConfig, world: World, session):
+        self.cfg = cfg
+        self.world = world
+        self.team = cfg.zenoh.team
+        self.robot = cfg.robot
+        self.planner = Planner(world)
+        self.model = self.planner.model()
+        self.controller = Controller(self.model, max_speed=cfg.max_speed,
+                                     progress_timeout=cfg.progress_timeout)
+        self.session = session
+        self.drops = DropCounter()
+        self.held = _Held()
+        self.pending: tuple[int, _Held] | None = None  # (tick it was built at, plan)
+        self.visited: set[str] = set()
+        self.vertex: int | None = None
+        self.odo = _Odometry()
+        self.ended = False
+        self.last_tick = 0
+        self._lock = threading.Lock()
+        self._snapshot: dict = {}
+        self.pub_cmd = session.declare_publisher(keys.cmd(self.team, self.robot), express=True)
+        self.pub_status = session.declare_publisher(keys.status(self.team, self.robot))
+        self.pub_event = session.declare_publisher(keys.event(self.team, self.robot), express=True)
+
+    # ---- stages -------------------------------------------------------------
+
+    def handle_stage(self, payload: bytes) -> None:
+        """Plan a newer stage at once (the replica holds its new action); the controller
+        switches at the first scan after the stage's tick (docs/protocol.md)."""
+        try:
+            msg = decode(payload, Stage)
+            if msg.sender != "coordinator":
+                raise DecodeError("stage not sent by the coordinator")
+            stage = StageInput.decode(msg.input)
+            if (stage.epoch, stage.stage) != (msg.epoch, msg.stage) or stage.team != self.team:
+                raise DecodeError("stage header and input disagree")
+        except (DecodeError, ValueError):
+            self.drops.drop("stage")
+            return
+        sid = (stage.epoch, stage.stage)
+        if sid <= self.newest:
+            self.drops.drop("stage-stale")
+            return
+        if stage.world != self.planner.digest:
+            self.drops.drop("stage-world")
+            return
+        self.visited |= set(stage.visited)
+        me = next((m for m in stage.members if m.robot == self.robot), None)
+        t0 = time.perf_counter()
+        if me is None:  # not a member of this stage: stand still
+            nxt = _Held(stage, sid, WAIT, self.vertex if self.vertex is not None else 0, "W()")
+        else:
+            try:
+                plan = self.planner.plan(stage)
+            except PlanError:
+                self.drops.drop("stage-unplannable")
+                return
+            v = self.model.index[me.vertex]
+            act = plan.action_of(self.robot) if plan.status not in (DONE, UNREACHABLE) else WAIT
+            nxt = _Held(stage, sid, act, v, self.model.label(v, act), plan.solution_digest)
+        nxt.plan_ms = (time.perf_counter() - t0) * 1000.0
+        self.pending = (msg.tick, nxt)
+        self.publish_status(nxt)
+        if self.cfg.verbose:
+            print(f"ACT stage={sid[0]}.{sid[1]} robot={self.robot} action={nxt.label} "
+                  f"plan_ms={nxt.plan_ms:.3f}", flush=True)
+
+    @property
+    def newest(self) -> tuple[int, int]:
+        """The newest stage id this replica holds (planned, maybe not yet acted on)."""
+        return self.pending[1].sid if self.pending else self.held.sid
+
+    def _commit(self) -> None:
+        """Act on the pending stage: switch operator unless the action carries on."""
+        _, nxt = self.pending
+        self.pending = None
+        h = self.held
+        carried = nxt.action == h.action and nxt.vertex == h.vertex and not h.reported
+        self.held = nxt
+        if not carried:
+            self.controller.set_operator(nxt.vertex, nxt.action, self._pose, self._t)
+
+    # ---- sensing and control -----------------------------------------------
+
+    _pose: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    _t: float = 0.0
+
+    def vertex_id(self) -> str:
+        return self.model.ids[self.vertex] if self.vertex is not None else ""
+
+    def handle_scan(self, scan: Scan) -> bool:
+        """Step the controller on a scan; False when the answer is withheld (an event was
+        just reported: the robot stops and the world waits for the next stage)."""
+        self._pose, self._t = (scan.x, scan.y, scan.theta), scan.t
+        v = self.model.index.get(scan.vertex)
+        if v is None:
+            self.drops.drop("scan-vertex")
+            self._send_cmd(scan.tick, 0.0, 0.0)
+            return True
+        prev, self.vertex = self.vertex, v
+        if not self.model.is_door(v) and self.model.ids[v] in self.world.goal:
+            self.visited.add(self.model.ids[v])
+        self._odometry(Point(scan.x, scan.y))
+        if self.pending is not None and scan.tick > self.pending[0]:
+            self._commit()
+        h = self.held
+        if h.stage is None:
+            self._send_cmd(scan.tick, 0.0, 0.0)
+            return True
+        cmd = self.controller.step(scan.t, self._pose, scan.ranges, v)
+        fresh = not h.reported
+        if fresh:
+            if cmd.state == "done":
+                self._event("done", scan)
+            elif cmd.state == "failed":
+                self._event("failed", scan, cmd.reason, cmd.door)
+            elif prev is not None and v != prev and v != self.model.result(h.vertex, h.action):
+                self._event("vertex", scan, f"{self.model.ids[prev]}->{self.model.ids[v]}")
+        if fresh and h.reported and self.pending is None:
+            return False
+        vel, omega = (0.0, 0.0) if h.reported or self.ended else (cmd.vel, cmd.omega)
+        self._send_cmd(scan.tick, vel, omega)
+        return True
+
+    def answer_stopped(self, scan: Scan) -> None:
+        self._send_cmd(scan.tick, 0.0, 0.0)
+
+    def must_wait(self, scan: Scan) -> tuple[int, int] | None:
+        """The stage id this scan must wait for before it is answered, if any.
+
+        A scan announcing a newer stage waits for it; so does the scan on which this
+        robot reported an event (the world stays at that tick until the new stage exists).
+        """
+        need = (scan.epoch, scan.stage)
+        if self.held.reported and self.pending is None:
+            need = max(need, (self.held.sid[0], self.held.sid[1] + 1))
+        return need if need > self.newest else None
+
+    def _odometry(self, p: Point) -> None:
+        o = self.odo
+        if o.last is not None:
+            d = math.hypot(p[0] - o.last[0], p[1] - o.last[1])
+            if d < 1.0:  # a jump means a restarted world, not travel
+                o.distance += d
+                e = self.model.edges.get((self.held.vertex, self.held.action.target))
+                o.energy += d * (e.factor if e is not None else 1.0)
+        o.last = p
+
+    def _send_cmd(self, tick: int, vel: float, omega: float) -> None:
+        e, s = max(self.newest, (0, 0))
+        self.last_tick = tick
+        self.pub_cmd.put(encode(Cmd(str(self.robot), self.robot, tick, vel, omega, e, s)))
+
+    def _event(self, kind: str, scan: Scan, reason: str = "", door: str = "") -> None:
+        h = self.held
+        h.reported = True
+        self.pub_event.put(encode(Event(str(self.robot), self.robot, h.sid[0], h.sid[1], kind,
+                                        scan.vertex, qpos(scan.x), qpos(scan.y), reason, door)))
+        if self.cfg.verbose:
+            print(f"EVENT stage={h.sid[0]}.{h.sid[1]} robot={self.robot} {kind} "
+                  f"vertex={scan.vertex} {reason}".rstrip(), flush=True)
+
+    def publish_status(self, h: _Held | None = None) -> None:
+        h = h or (self.pending[1] if self.pending else self.held)
+        st = Status(str(self.robot), self.robot, max(h.sid[0], 0), max(h.sid[1], 0),
+                    self.vertex_id(), h.label, h.stage.digest() if h.stage else "", h.solution,
+                    tuple(sorted(self.visited)), "ended" if self.ended else "run",
+                    self.odo.distance, self.odo.energy, h.plan_ms)
+        self.pub_status.put(encode(st))
+        with self._lock:
+            self._snapshot = {"robot": self.robot, "epoch": st.epoch, "stage": st.stage,
+                              "vertex": st.vertex, "action": st.action,
+                              "input_digest": st.input_digest,
+                              "solution_digest": st.solution_digest, "visited": list(st.visited),
+                              "distance": st.distance, "energy": st.energy,
+                              "drops": self.drops.snapshot(), "mode": st.mode}
+
+    def handle_end(self, payload: bytes) -> None:
+        try:
+            end = decode(payload, End)
+            if end.sender != "coordinator":
+                raise DecodeError("end not sent by the coordinator")
+        except DecodeError:
+            self.drops.drop("end")
+            return
+        self.ended = True
+        self.visited |= set(end.visited)
+        self.stop_robot()
+        self.publish_status()
+        print(f"END robot={self.robot} status={end.status}", flush=True)
+
+    def stop_robot(self) -> None:
+        self.pub_cmd.put(encode(Cmd(str(self.robot), self.robot, self.last_tick, 0.0, 0.0,
+                                    *max(self.newest, (0, 0)))))
+
+    def snapshot(self) -> bytes:
+        with self._lock:
+            return msgpack.packb({**self._snapshot, "drops": self.drops.snapshot()})
+
+
+def run_agent(cfg: AgentConfig, world: World, stop: threading.Event) -> int:
+    """Run until `stop` is set or the coordinator ends the run; return the exit status."""
+    inbox: "queue.Queue[tuple[str, str, bytes]]" = queue.Queue()
+
+    def enqueue(kind: str):
+        return lambda s: inbox.put((kind, str(s.key_expr), s.payload.to_bytes()))
+
+    with open_session(cfg.zenoh) as session:
+        agent = Agent(cfg, world, session)
+        team, rid = cfg.zenoh.team, cfg.robot
+        session.declare_subscriber(keys.scan(team, rid), enqueue(_SCAN))
+        session.declare_subscriber(keys.stage(team), enqueue(_STAGE))
+        session.declare_subscriber(keys.end(team), enqueue(_END))
+        session.declare_queryable(keys.agent_state(team, rid),
+                                  lambda q: q.reply(keys.agent_state(team, rid), agent.snapshot()))
+        agent.publish_status()
+        token = session.liveliness().declare_token(keys.alive(team, "agent", rid))
+        from shared.runtime import announce_ready
+        announce_ready("agent", robot=rid, team=team)
+        waiting: Scan | None = None
+        withheld = False
+        since = 0.0
+        try:
+            while not stop.is_set() and not agent.ended:
+                try:
+                    kind, key, payload = inbox.get(timeout=0.05)
+                except queue.Empty:
+                    kind = None
+                if kind == _STAGE:
+                    agent.handle_stage(payload)
+                elif kind == _END:
+                    agent.handle_end(payload)
+                elif kind == _SCAN:
+                    try:
+                        scan = decode(payload, Scan)
+                        if scan.robot != rid or scan.sender != "worldsim":
+                            raise DecodeError("scan for another robot")
+                    except DecodeError:
+                        agent.drops.drop("scan")
+                        continue
+                    if waiting is None:
+                        since = time.monotonic()
+                    elif withheld:  # the world moved on without us (grace): answer the new tick
+                        withheld = False
+                    waiting = scan  # a newer tick supersedes one left unanswered
+                if waiting is not None:
+                    if agent.must_wait(waiting) and time.monotonic() - since < cfg.stage_wait:
+                        continue
+                    if withheld:
+                        agent.answer_stopped(waiting)
+                        withheld, waiting = False, None
+                    elif agent.handle_scan(waiting):
+                        waiting = None
+                    else:
+                        withheld, since = True, time.monotonic()
+        finally:
+            agent.stop_robot()
+            token.undeclare()
+    return 0

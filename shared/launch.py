@@ -1,0 +1,187 @@
+"""`nashteam run WORLD`: the whole team as separate OS processes over Zenoh on loopback.
+
+worldsim, the coordinator and one agent per robot are started as children (each in its
+own process group, explicit 127.0.0.1 endpoints, multicast off), supervised until the
+coordinator ends the run, and stopped SIGINT -> SIGTERM -> SIGKILL. Everything lands in
+a run folder: each child's log, the stage log, the coordinator's summary and every
+agent status seen on the wire (statuses.jsonl). At the end the operator table is
+printed in the paper's notation with the summary.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import threading
+import time
+from datetime import datetime
+from pathlib import Path
+
+from shared import keys
+from shared.messages import DecodeError, Stage, Status, decode
+from shared.supervise import Supervisor, free_ports, python_cmd
+from shared.transport import ZenohArgs, open_session
+from shared.worldfile import load_world
+
+__all__ = ["configure", "run", "operator_table", "sequences"]
+
+
+def configure(p: argparse.ArgumentParser) -> None:
+    p.add_argument("world", help="bundled world name or world file path")
+    p.add_argument("--robots", type=int, default=None, metavar="N", help="the world's first N robots")
+    p.add_argument("--seed", type=int, default=0, help="worldsim seed (doors, furniture)")
+    p.add_argument("--rtf", type=float, default=None,
+                   help="pace worldsim at this real-time factor instead of lockstep")
+    p.add_argument("--team", default="default", help="team name (key prefix nashteam/<team>)")
+    p.add_argument("--run-dir", default=None, help="run folder (default runs/<time>-<world>)")
+    p.add_argument("--timeout", type=float, default=300.0, help="wall seconds before giving up")
+    p.add_argument("--quiet", action="store_true", help="no progress lines")
+
+
+def run(args: argparse.Namespace) -> int:
+    from shared.cli import UsageError
+
+    world = load_world(args.world)
+    n = args.robots if args.robots is not None else len(world.robots)
+    if not 1 <= n <= len(world.robots):
+        raise UsageError(f"--robots {n}: the world has {len(world.robots)} robots")
+    keys.check_id(args.team, "team")
+    robots = [r.id for r in world.robots[:n]]
+    stamp = datetime.now().strftime("%Y%m%d-%H%M%S")
+    run_dir = Path(args.run_dir or Path("runs") / f"{stamp}-{world.name}").resolve()
+    run_dir.mkdir(parents=True, exist_ok=True)
+    print(f"run folder: {run_dir}", flush=True)
+    ports = free_ports(3 + n)
+    ep = [f"tcp/127.0.0.1:{p}" for p in ports]
+    world_arg = args.world
+    team = ["--team", args.team]
+    progress = _Progress(robots, quiet=args.quiet)
+    t0 = time.monotonic()
+    with Supervisor(log_dir=run_dir / "logs", on_line=progress.line) as sup:
+        timing = ["--rtf", str(args.rtf)] if args.rtf is not None else ["--lockstep"]
+        ws = sup.start("worldsim", python_cmd("worldsim", "--world", world_arg, "--seed",
+                                               str(args.seed), "--robots", str(n), *timing,
+                                               "--listen", ep[0], *team))
+        ws.wait_ready(30)
+        co = sup.start("coordinator", python_cmd(
+            "coordinator", "--world", world_arg, "--robots", str(n), "--listen", ep[1],
+            "--connect", ep[0], "--log", str(run_dir / "stages.log"),
+            "--summary", str(run_dir / "summary.json"), *team))
+        co.wait_ready(30)
+        with open_session(ZenohArgs(team=args.team, listen=(ep[2],),
+                                    connect=(ep[0], ep[1]))) as obs, \
+                open(run_dir / "statuses.jsonl", "w", encoding="utf-8") as rec:
+            lock = threading.Lock()
+
+            def record(sample) -> None:
+                try:
+                    st = decode(sample.payload.to_bytes(), Status)
+                except DecodeError:
+                    return
+                with lock:
+                    rec.write(json.dumps({"robot": st.robot, "epoch": st.epoch, "stage": st.stage,
+                                          "vertex": st.vertex, "action": st.action,
+                                          "input": st.input_digest, "solution": st.solution_digest,
+                                          "mode": st.mode}) + "\n")
+
+            obs.declare_subscriber(keys.all_status(args.team), record)
+            for i, rid in enumerate(robots):
+                sup.start(f"agent-{rid}", python_cmd(
+                    "agent", "--id", str(rid), "--world", world_arg, "--listen", ep[3 + i],
+                    "--connect", ep[0], "--connect", ep[1], *team))
+            for rid in robots:
+                sup.get(f"agent-{rid}").wait_ready(30)
+            deadline = t0 + args.timeout
+            while co.alive() and time.monotonic() < deadline:
+                dead = [c.name for c in sup.children if not c.alive() and c is not co]
+                if dead:
+                    print(f"error: {', '.join(dead)} exited unexpectedly; see {run_dir / 'logs'}",
+                          file=sys.stderr)
+                    break
+                time.sleep(0.05)
+            if co.alive():
+                print(f"error: the run did not end within {args.timeout:.0f} s", file=sys.stderr)
+            time.sleep(0.2)  # last statuses (agents report their end) reach the recorder
+        codes = sup.stop_all()
+    wall = time.monotonic() - t0
+    summary = _read_json(run_dir / "summary.json")
+    seqs = sequences(run_dir / "statuses.jsonl", robots)
+    print(operator_table(seqs, robots))
+    print(_summary_text(summary, wall, codes))
+    (run_dir / "operators.json").write_text(json.dumps({str(r): seqs[r] for r in robots}, indent=1))
+    return {"complete": 0, "unreachable": 3}.get(summary.get("status"), 1)
+
+
+def sequences(statuses: Path, robots: list[int]) -> dict[int, list[str]]:
+    """Each robot's operators from its published statuses, in stage order, an action
+    carried on over several stages counted once."""
+    per: dict[int, dict[tuple[int, int], str]] = {r: {} for r in robots}
+    for line in statuses.read_text(encoding="utf-8").splitlines():
+        d = json.loads(line)
+        if d["robot"] in per and d["input"] and d["mode"] == "run":
+            per[d["robot"]][(d["epoch"], d["stage"])] = d["action"]
+    out = {}
+    for r, by_stage in per.items():
+        seq: list[str] = []
+        for sid in sorted(by_stage):
+            if not seq or seq[-1] != by_stage[sid]:
+                seq.append(by_stage[sid])
+        out[r] = seq
+    return out
+
+
+def operator_table(seqs: dict[int, list[str]], robots: list[int]) -> str:
+    head = ["k"] + [f"Robot {r}" for r in robots]
+    depth = max((len(s) for s in seqs.values()), default=0)
+    rows = [[str(k + 1)] + [seqs[r][k] if k < len(seqs[r]) else "" for r in robots]
+            for k in range(depth)]
+    widths = [max(len(x) for x in col) for col in zip(head, *rows)]
+    fmt = "  ".join(f"{{:<{w}}}" for w in widths)
+    return "\n".join([fmt.format(*head)] + [fmt.format(*r) for r in rows])
+
+
+def _summary_text(s: dict, wall: float, codes: dict[str, int]) -> str:
+    lines = [f"status: {s.get('status', 'unknown')}"
+             + (f" (unreachable: {', '.join(s['unreachable'])})" if s.get("unreachable") else ""),
+             f"stages: {s.get('stages', '?')}, simulated time {s.get('sim_time', 0.0):.1f} s, "
+             f"wall time {wall:.1f} s"]
+    for r, d in sorted((s.get("robots") or {}).items(), key=lambda kv: int(kv[0])):
+        lines.append(f"robot {r}: distance {d.get('distance', 0.0):.2f} m, "
+                     f"energy {d.get('energy', 0.0):.2f}")
+    if s.get("disagreements"):
+        lines.append(f"DIGEST DISAGREEMENTS: {len(s['disagreements'])}")
+    bad = {k: v for k, v in codes.items() if v != 0}
+    if bad:
+        lines.append("exit codes: " + ", ".join(f"{k}={v}" for k, v in bad.items()))
+    return "\n".join(lines)
+
+
+def _read_json(p: Path) -> dict:
+    try:
+        return json.loads(p.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return {}
+
+
+class _Progress:
+    """Turns children's STAGE/ACT/END lines into one progress line per stage."""
+
+    def __init__(self, robots: list[int], quiet: bool):
+        self.quiet = quiet
+        self.actions = {r: "" for r in robots}
+        self._lock = threading.Lock()
+
+    def line(self, name: str, line: str) -> None:
+        if self.quiet:
+            return
+        with self._lock:
+            if name == "coordinator" and (line.startswith("STAGE") or line.startswith("END")):
+                acts = "  ".join(f"{r}:{a or '-'}" for r, a in self.actions.items())
+                print(f"{line}   [{acts}]", flush=True)
+            elif line.startswith("ACT "):
+                f = dict(x.split("=", 1) for x in line.split()[1:] if "=" in x)
+                if f.get("robot", "").isdigit():
+                    self.actions[int(f["robot"])] = f.get("action", "")
+            elif "Traceback" in line or line.startswith("error"):
+                print(f"[{name}] {line}", file=sys.stderr, flush=True)
