@@ -60,13 +60,14 @@ class StageGame:
         self.unexplored = unexplored
         self.reward = model.world.params.reward
         self.R = q(self.reward)
-        dmin = model.dmin(unexplored)
+        results = sorted({model.result(v, a) for v in self.vertices for a in model.actions(v)})
+        dmin = dict(zip(results, model.dmin(unexplored, results).tolist()))
         options: list[tuple[Option, ...]] = []
         for v, p in zip(self.vertices, self.positions):
             opts = []
             for a in model.actions(v):
                 x1 = model.result(v, a)
-                d = int(dmin[x1])
+                d = dmin[x1]
                 if d == INF:
                     continue
                 opts.append(Option(a, model.energy(v, a, p, energy), d,

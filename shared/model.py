@@ -122,17 +122,20 @@ class Model:
         out = np.where(np.isinf(d), INF, d).astype(np.int64)
         return out
 
-    def dmin(self, unexplored: frozenset[int]) -> np.ndarray:
-        """D_min (eq. 11) for every vertex: cost to the nearest unexplored goal sector.
+    def dmin(self, unexplored: frozenset[int], rows=None) -> np.ndarray:
+        """D_min (eq. 11): cost to the nearest unexplored goal sector, for every vertex
+        (or for the vertices in `rows`, in that order).
 
         0 for a vertex in `unexplored`; INF where none is reachable (or none is left).
         """
+        n = self.n if rows is None else len(rows)
         if not unexplored:
-            return np.zeros(self.n, dtype=np.int64)
-        cols = self.dist[:, sorted(unexplored)]
-        masked = np.where(cols == INF, np.iinfo(np.int64).max, cols)
-        m = masked.min(axis=1)
-        return np.where(m == np.iinfo(np.int64).max, INF, m)
+            return np.zeros(n, dtype=np.int64)
+        cols = sorted(unexplored)
+        sub = self.dist[:, cols] if rows is None else self.dist[np.ix_(list(rows), cols)]
+        big = np.iinfo(np.int64).max
+        m = np.where(sub == INF, big, sub).min(axis=1)
+        return np.where(m == big, INF, m)
 
     def first_step(self, src: int, dst: int) -> int | None:
         """The first vertex after src on the min-cost path to dst, lowest index on ties."""
