@@ -24,8 +24,9 @@ default_rng([seed, 2]).
 Robots are discs of the world's robot diameter driven like a differential drive:
 a kinematic control body carries the commanded (v, omega) along the robot's
 heading and a pivot and gear joint with bounded force pull the robot after it
-(pymunk's "tank" pattern), so robots slide along walls, stop at obstacles and a
-stopped robot holds its place against a push. Commands are clamped to
+(pymunk's "tank" pattern), so robots slide along walls and stop at obstacles; a
+robot at zero set-point has its brakes on (5x the drive force) and holds its place
+against another robot's push. Commands are clamped to
 `Limits` and ramped with their acceleration limits every physics step.
 
 Range sensors: 8 per robot, index k looks at heading + k*pi/4 (index 0 straight
@@ -52,6 +53,7 @@ _MARGIN = 0.1  # metres of extra clearance around drives and door approaches
 _ROBOT_MASS = 10.0  # kg
 _DRIVE_FORCE = 400.0  # N, the pivot joint's bound
 _DRIVE_TORQUE = 100.0  # N m, the gear joint's bound
+_HOLD = 5.0  # a stopped robot's joints hold this many times the drive force (brakes on)
 
 try:  # the raw Chipmunk call is about twice as fast as Space.segment_query_first
     from pymunk._chipmunk_cffi import ffi as _ffi, lib as _lib
@@ -89,6 +91,7 @@ class _Robot:
     v: float = 0.0
     w: float = 0.0
     joints: tuple = field(default_factory=tuple)
+    holding: bool = False
 
 
 def draw_doors(world: World, seed: int = 0) -> dict[str, bool]:
@@ -333,6 +336,12 @@ class PhysicsWorld:
             if w != tw:
                 w = tw if abs(tw - w) <= dw else w + math.copysign(dw, tw - w)
                 r.w = w
+            hold = v == 0.0 and w == 0.0
+            if hold != r.holding:
+                r.holding = hold
+                k = _HOLD if hold else 1.0
+                r.joints[0].max_force = k * _DRIVE_FORCE
+                r.joints[1].max_force = k * _DRIVE_TORQUE
             a = r.body.angle
             r.control.velocity = (v * math.cos(a), v * math.sin(a))
             r.control.angular_velocity = w

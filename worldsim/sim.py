@@ -1,0 +1,216 @@
+"""The worldsim process: an `Engine` on Zenoh, driven by one loop that owns the clock.
+
+Per control tick T it publishes, for every robot, `Pose` and `Scan` of tick T (the
+scan carries the newest (epoch, stage) of the accepted cmds, i.e. those for tick T-1).
+It takes `Cmd`s on `keys.all_cmds`, `Control`s on `keys.all_control` (door, pause,
+resume), publishes a `DoorState` for every door at start and on every change, holds
+the liveliness token `alive/worldsim`, watches `alive/agent/<id>` tokens, and
+answers `keys.world_state` with msgpack of `Engine.state` plus process facts.
+
+Time: lockstep (default) simulates tick T+1 once every robot with a live agent has
+sent its Cmd for tick T, or `grace_ms` of wall time after tick T was published;
+robots without a live agent are not waited for. Paced (`rtf` > 0) simulates at rtf
+times real time; `rtf` = 0 runs as fast as it can. Both modes stop when the stop
+event is set, and close every Zenoh entity and the session.
+
+Every Zenoh entity uses a channel; the loop drains them, no logic runs in callbacks.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import threading
+import time
+from dataclasses import dataclass, field
+
+import msgpack
+import zenoh
+from zenoh.handlers import FifoChannel, RingChannel
+
+from shared import keys
+from shared.messages import Cmd, Control, DecodeError, DoorState, decode, encode
+from shared.runtime import announce_ready
+from shared.transport import ZenohArgs, open_session
+from shared.world import World
+from worldsim.engine import SENDER, Engine, EngineConfig
+
+__all__ = ["SimConfig", "run_sim"]
+
+_POLL = 0.0002  # seconds between polls while waiting for agents
+
+
+@dataclass(frozen=True, slots=True)
+class SimConfig:
+    """How the process runs: engine, clock mode and Zenoh."""
+
+    engine: EngineConfig = EngineConfig()
+    zenoh: ZenohArgs = ZenohArgs()
+    rtf: float = 0.0  # paced mode only (engine.lockstep False): 0 = unpaced
+    grace_ms: float = 200.0
+    duration: float = 0.0  # simulated seconds, 0 = run until stopped
+    extra_state: dict = field(default_factory=dict)
+
+
+class _Process:
+    def __init__(self, world: World, cfg: SimConfig, session: zenoh.Session):
+        self.cfg = cfg
+        self.team = cfg.zenoh.team
+        self.engine = Engine(world, cfg.engine)
+        self.s = session
+        self.live: set[int] = set()
+        self.paused = False
+        self.late: dict[int, int] = {}
+        bp = dict(encoding="application/msgpack", congestion_control=zenoh.CongestionControl.BLOCK)
+        self.pose_pub = {r: session.declare_publisher(keys.pose(self.team, r), **bp)
+                         for r in self.engine.robot_ids}
+        self.scan_pub = {r: session.declare_publisher(keys.scan(self.team, r), **bp)
+                         for r in self.engine.robot_ids}
+        self.door_pub = {d.id: session.declare_publisher(keys.door(self.team, d.id), **bp)
+                         for d in world.doors}
+        self.cmds = session.declare_subscriber(keys.all_cmds(self.team), RingChannel(4096))
+        self.controls = session.declare_subscriber(keys.all_control(self.team), FifoChannel(256))
+        self.alive_sub = session.liveliness().declare_subscriber(
+            keys.all_alive(self.team), FifoChannel(256), history=True)
+        self.queries = session.declare_queryable(keys.world_state(self.team), FifoChannel(64))
+        self.token = session.liveliness().declare_token(keys.alive(self.team, SENDER))
+
+    def close(self) -> None:
+        for ent in (self.token, self.queries, self.alive_sub, self.controls, self.cmds,
+                    *self.door_pub.values(), *self.scan_pub.values(), *self.pose_pub.values()):
+            with contextlib.suppress(Exception):
+                ent.undeclare()
+
+    # ---- inputs -----------------------------------------------------------------
+
+    def drain(self) -> None:
+        """Take every pending liveliness change, control, cmd and query."""
+        eng = self.engine
+        while (s := self.alive_sub.try_recv()) is not None:
+            who = keys.parse_alive(str(s.key_expr))
+            if who is None or who[0] != "agent" or who[1] is None or not who[1].isdigit():
+                continue
+            rid = int(who[1])
+            if rid not in eng.robots:
+                continue
+            if s.kind == zenoh.SampleKind.PUT:
+                if rid not in self.live:
+                    self.live.add(rid)
+                    self.publish_robot(rid)  # a joining agent gets the current tick at once
+            else:
+                self.live.discard(rid)
+        while (s := self.controls.try_recv()) is not None:
+            self.on_control(s)
+        while (s := self.cmds.try_recv()) is not None:
+            try:
+                cmd = decode(s.payload.to_bytes(), Cmd)
+            except DecodeError:
+                eng.drops.drop("cmd:malformed")
+                continue
+            why = eng.accept(keys.parse_robot(str(s.key_expr)), cmd)
+            if why is not None:
+                eng.drops.drop(why)
+        while (q := self.queries.try_recv()) is not None:
+            with q:
+                q.reply(keys.world_state(self.team), msgpack.packb(self.state(), use_bin_type=True),
+                        encoding="application/msgpack")
+
+    def on_control(self, s: zenoh.Sample) -> None:
+        try:
+            c = decode(s.payload.to_bytes(), Control)
+        except DecodeError:
+            self.engine.drops.drop("control:malformed")
+            return
+        if c.verb == "pause":
+            self.paused = True
+        elif c.verb == "resume":
+            self.paused = False
+        elif c.verb == "door":
+            try:
+                changed = self.engine.set_door(c.door, c.open)
+            except KeyError:
+                self.engine.drops.drop("control:unknown-door")
+                return
+            if changed:
+                self.publish_door(c.door)
+
+    def state(self) -> dict:
+        st = self.engine.state(self.live)
+        st.update(mode="lockstep" if self.cfg.engine.lockstep else "paced", rtf=self.cfg.rtf,
+                  paused=self.paused, live=sorted(self.live), late={str(k): v for k, v in self.late.items()},
+                  **self.cfg.extra_state)
+        return st
+
+    # ---- outputs ----------------------------------------------------------------
+
+    def publish_door(self, door_id: str) -> None:
+        msg = DoorState(sender=SENDER, door=door_id, open=self.engine.physics.door_open(door_id),
+                        t=self.engine.t)
+        self.door_pub[door_id].put(encode(msg))
+
+    def publish_robot(self, rid: int) -> None:
+        self.pose_pub[rid].put(encode(self.engine.pose_msg(rid)))
+        self.scan_pub[rid].put(encode(self.engine.scan_msg(rid)))
+
+    def publish_tick(self) -> None:
+        for rid in self.engine.robot_ids:
+            self.publish_robot(rid)
+
+    # ---- the loop ---------------------------------------------------------------
+
+    def run(self, stop: threading.Event) -> None:
+        eng, cfg = self.engine, self.cfg
+        lockstep = cfg.engine.lockstep
+        grace = cfg.grace_ms / 1000.0
+        end_tick = round(cfg.duration * cfg.engine.tick_hz) if cfg.duration > 0 else None
+        for d in eng.world.doors:
+            self.publish_door(d.id)
+        self.drain()
+        self.publish_tick()
+        published = time.monotonic()
+        anchor_wall, anchor_tick = published, eng.tick
+        was_paused = False
+        while not stop.is_set():
+            self.drain()
+            if end_tick is not None and eng.tick >= end_tick:
+                break
+            if self.paused:
+                was_paused = True
+                stop.wait(0.005)
+                continue
+            now = time.monotonic()
+            if was_paused:
+                was_paused = False
+                anchor_wall, anchor_tick = now, eng.tick
+                published = now
+            if lockstep:
+                missing = eng.waiting_for(self.live)
+                if missing:
+                    if now - published < grace:
+                        stop.wait(_POLL)
+                        continue
+                    for r in missing:
+                        self.late[r] = self.late.get(r, 0) + 1
+            elif cfg.rtf > 0:
+                due = anchor_wall + (eng.tick + 1 - anchor_tick) * eng.tick_dt / cfg.rtf
+                if now < due:
+                    stop.wait(min(due - now, 0.005))
+                    continue
+            eng.advance()
+            self.publish_tick()
+            published = time.monotonic()
+
+
+def run_sim(world: World, cfg: SimConfig, stop: threading.Event) -> int:
+    """Run worldsim until `stop` is set (or `duration` is simulated); return 0."""
+    with open_session(cfg.zenoh) as session:
+        proc = _Process(world, cfg, session)
+        try:
+            e = proc.engine
+            announce_ready(SENDER, team=cfg.zenoh.team, world=world.name, seed=cfg.engine.seed,
+                           robots=",".join(map(str, e.robot_ids)),
+                           mode="lockstep" if cfg.engine.lockstep else f"rtf={cfg.rtf:g}",
+                           zid=str(session.zid()))
+            proc.run(stop)
+        finally:
+            proc.close()
+    return 0
