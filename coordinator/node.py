@@ -74,15 +74,10 @@ class Coordinator:
         rp = self.log.replayed
         for w in rp.warnings:
             print(f"coordinator: warning: {w}", file=sys.stderr, flush=True)
-        self.restart = bool(rp.records) and not rp.ended
-        now = time.monotonic()
-        self.state = CoordinatorState(
-            cfg.world, self.team, cfg.robots, epoch=rp.epoch + 1, next_stage=rp.stage + 1,
-            visited=rp.visited if self.restart else None,
-            beliefs=rp.beliefs if self.restart else None, restart=self.restart,
-            settle=cfg.settle, now=now, game=cfg.game, energy=cfg.energy, planner=cfg.planner)
-        if self.restart:
-            self.state.held = True  # until the agents' visited sets are merged
+        self.state = CoordinatorState.resume(
+            cfg.world, self.team, cfg.robots, rp, time.monotonic(), settle=cfg.settle,
+            game=cfg.game, energy=cfg.energy, planner=cfg.planner)
+        self.restart = self.state.restart
 
     # ---- the loop -----------------------------------------------------------
 

@@ -146,6 +146,24 @@ class CoordinatorState:
         self._models: dict[tuple, Model] = {}
         self.held = False  # the adapter holds the first stage back (restart recovery)
 
+    @classmethod
+    def resume(cls, world: World, team: str, robots: int | None, replay, now: float,
+               **kw) -> "CoordinatorState":
+        """The state a process starts with, given what its stage log replayed.
+
+        epoch = last epoch + 1 and stages continue from the last one + 1, always. A log
+        whose last record is a stage is a crashed run: its visited set and beliefs are
+        kept, the first stage (reason `restart`) is held until `release()`. An empty log,
+        or one whose last record is an `end`, starts a fresh run (reason `start`).
+        """
+        restart = bool(replay.records) and not replay.ended
+        st = cls(world, team, robots, epoch=replay.epoch + 1, next_stage=replay.stage + 1,
+                 visited=tuple(replay.visited) if restart else None,
+                 beliefs=dict(replay.beliefs) if restart else None, restart=restart,
+                 now=now, **kw)
+        st.held = restart
+        return st
+
     # ---- inputs -------------------------------------------------------------
 
     def on_join(self, ident: str, now: float) -> list[Output]:

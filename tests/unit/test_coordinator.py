@@ -1,0 +1,358 @@
+"""The coordinator's pure state machine and its stage log (no Zenoh, no clock)."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from coordinator.log import StageLog, replay
+from coordinator.state import COMPLETE, UNREACHABLE, CoordinatorState, NewStage, Report, RunEnd
+from shared.messages import Event, Pose, Status
+from shared.quant import qpos
+from shared.stage import StageInput, solution_digest
+from shared.worldfile import load_world, parse_world
+
+pytestmark = pytest.mark.timeout(30)
+
+# Three rooms in a row: s1 -d12- s2 -d23- s3; robots 1 and 3 start in s1, robot 2 in s2.
+TINY = {
+    "format": "nashteam-world", "version": 1, "name": "coord-tiny",
+    "workspace": {"width": 12.0, "height": 4.0},
+    "parameters": {"a": 1.0, "R": 10.0, "door_radius": 0.5, "robot_diameter": 0.4},
+    "sectors": [
+        {"id": "s1", "rect": [0, 0, 4, 4]},
+        {"id": "s2", "rect": [4, 0, 8, 4]},
+        {"id": "s3", "rect": [8, 0, 12, 4]},
+    ],
+    "doors": [
+        {"id": "d12", "centre": [4, 2], "open_probability": 0.9, "sectors": ["s1", "s2"]},
+        {"id": "d23", "centre": [8, 2], "open_probability": 0.5, "sectors": ["s2", "s3"]},
+    ],
+    "robots": [
+        {"id": 1, "start": "s1", "position": [1.0, 1.0]},
+        {"id": 2, "start": "s2", "position": [5.0, 1.0]},
+        {"id": 3, "start": "s1", "position": [2.0, 3.0]},
+    ],
+    "goal": "all",
+}
+START = {1: ("s1", 1.0, 1.0), 2: ("s2", 5.0, 1.0), 3: ("s1", 2.0, 3.0)}
+
+
+@pytest.fixture
+def world():
+    return parse_world(json.dumps(TINY), "tiny")
+
+
+def pose(r, vertex=None, x=None, y=None, tick=1, t=None):
+    v0, x0, y0 = START[r]
+    return Pose(sender="worldsim", robot=r, t=tick * 0.05 if t is None else t, tick=tick,
+                x=x0 if x is None else x, y=y0 if y is None else y, theta=0.0,
+                vertex=v0 if vertex is None else vertex)
+
+
+def event(r, stage, kind="done", vertex="s1", epoch=1, door="", x=1.5, y=1.5, sender=None):
+    return Event(sender=str(r) if sender is None else sender, robot=r, epoch=epoch, stage=stage,
+                 event=kind, vertex=vertex, x_um=qpos(x), y_um=qpos(y), door=door)
+
+
+def status(r, st: StageInput, input_digest=None, sol="s", **kw):
+    return Status(sender=str(r), robot=r, epoch=st.epoch, stage=st.stage, vertex="s1",
+                  action="W()", input_digest=st.digest() if input_digest is None else input_digest,
+                  solution_digest=sol, visited=(), **kw)
+
+
+def stages(outs):
+    return [o for o in outs if isinstance(o, NewStage)]
+
+
+def started(world, robots=2, **kw):
+    """A state at stage 1 with the first `robots` robots alive and posed."""
+    s = CoordinatorState(world, "t", robots, **kw)
+    s.on_worldsim(True, 0.0)
+    outs = []
+    for r in range(1, robots + 1):
+        outs += s.on_join(str(r), 0.0)
+        outs += s.on_pose(pose(r), 0.0, r)
+    assert len(stages(outs)) == 1
+    return s
+
+
+# ---- stage 1 ----------------------------------------------------------------
+
+def test_stage_one_waits_for_every_expected_robot_with_a_pose_and_worldsim(world):
+    s = CoordinatorState(world, "t", 2)
+    assert s.on_join("1", 0.0) == [] and s.on_pose(pose(1), 0.0, 1) == []
+    assert s.on_join("2", 0.0) == []
+    assert s.on_join("99", 0.0) == [] and s.on_join("abc", 0.0) == []  # not world robots
+    assert s.on_pose(pose(2), 0.0, 2) == []  # worldsim not alive yet
+    outs = s.on_worldsim(True, 0.1)
+    (ns,) = stages(outs)
+    si = ns.input
+    assert (ns.reason, si.epoch, si.stage, si.team) == ("start", 1, 1, "t")
+    assert [m.robot for m in si.members] == [1, 2]
+    assert si.members[0].x_um == qpos(1.0) and si.members[1].vertex == "s2"
+    assert si.visited == ("s1", "s2") and si.goal == ("s1", "s2", "s3")
+    assert si.beliefs == (("d12", 900_000), ("d23", 500_000))
+    assert ns.tick == 1 and ns.digest == si.digest()
+    assert s.drops["agent_unknown_id"] == 2 and set(s.ignored_ids) == {"99", "abc"}
+
+
+def test_an_unexpected_world_robot_does_not_hold_stage_one_back_but_joins_it(world):
+    s = CoordinatorState(world, "t", 2)
+    s.on_worldsim(True, 0.0)
+    s.on_join("3", 0.0)
+    s.on_pose(pose(3), 0.0, 3)
+    s.on_join("1", 0.0)
+    s.on_pose(pose(1), 0.0, 1)
+    s.on_join("2", 0.0)
+    (ns,) = stages(s.on_pose(pose(2), 0.0, 2))
+    assert [m.robot for m in ns.input.members] == [1, 2, 3]
+
+
+# ---- events -----------------------------------------------------------------
+
+def test_first_finisher_wins_and_late_duplicate_future_foreign_events_are_counted(world):
+    s = started(world)
+    (ns,) = stages(s.on_event(event(1, 1, "done", vertex="s1", x=3.0, y=2.5), 1.0, 1))
+    si = ns.input
+    assert (ns.reason, si.stage) == ("done", 2)
+    assert si.members[0].x_um == qpos(3.0) and si.members[0].y_um == qpos(2.5)  # the sender's own
+    assert si.members[1].x_um == qpos(5.0)  # the others' latest pose
+    assert s.on_event(event(2, 1, vertex="s2"), 1.1, 2) == []  # lost the race: stale
+    assert s.on_event(event(1, 1), 1.2, 1) == []  # same event again: duplicate
+    assert s.on_event(event(1, 9), 1.3, 1) == []  # a stage never sent: future
+    assert s.on_event(event(1, 1, epoch=2), 1.3, 1) == []  # a newer epoch: future
+    assert s.on_event(event(1, 2), 1.4, 2) == []  # key names robot 2: foreign
+    assert s.on_event(event(3, 2), 1.5, 3) == []  # robot 3 is no member
+    assert s.drops == {"event_stale": 1, "event_duplicate": 1, "event_future": 2,
+                       "event_foreign": 1, "event_not_member": 1}
+    assert s.current.input.stage == 2
+    (ns3,) = stages(s.on_event(event(2, 2, "vertex", vertex="d23"), 2.0, 2))
+    assert ns3.reason == "vertex" and ns3.input.stage == 3
+    assert s.reasons == {"start": 1, "done": 1, "vertex": 1}
+
+
+def test_events_before_stage_one_are_ignored(world):
+    s = CoordinatorState(world, "t", 2)
+    s.on_join("1", 0.0)
+    assert s.on_event(event(1, 1), 0.0, 1) == []
+    assert s.drops["event_future"] == 1
+
+
+# ---- membership ---------------------------------------------------------------
+
+def test_leave_and_join_restage_and_a_joiner_waits_for_its_pose(world):
+    s = started(world)
+    (ns,) = stages(s.on_leave("2", 1.0))
+    assert ns.reason == "leave" and [m.robot for m in ns.input.members] == [1]
+    assert s.on_leave("2", 1.1) == []  # already gone
+    assert s.on_join("3", 1.2) == []  # no pose yet
+    (nj,) = stages(s.on_pose(pose(3, tick=7), 1.3, 3))
+    assert nj.reason == "join" and [m.robot for m in nj.input.members] == [1, 3]
+    assert nj.tick == 7
+    (nr,) = stages(s.on_join("2", 1.4))  # back, with its last pose
+    assert nr.reason == "join" and [m.robot for m in nr.input.members] == [1, 2, 3]
+    assert [o.input.stage for o in (ns, nj, nr)] == [2, 3, 4]
+
+
+def test_no_members_means_no_stage_and_no_end_until_someone_joins(world):
+    s = started(world)
+    assert s.on_leave("1", 1.0)  # stage 2 with robot 2
+    assert s.on_leave("2", 1.1) == []
+    assert s.ended is None
+    (ns,) = stages(s.on_join("1", 2.0))
+    assert [m.robot for m in ns.input.members] == [1]
+
+
+# ---- visited and the end --------------------------------------------------------
+
+def test_visited_grows_from_members_poses_only(world):
+    s = started(world)
+    assert s.on_pose(pose(3, vertex="s3", x=9, y=1), 1.0, 3) == []  # robot 3 not alive
+    assert "s3" not in s.visited
+    assert s.on_pose(pose(1, vertex="d12", x=4, y=2, tick=2), 1.0, 1) == []  # a door: not a goal
+    assert s.visited == {"s1", "s2"}
+    assert s.on_pose(pose(1, vertex="s9"), 1.0, 1) == []  # unknown vertex
+    assert s.on_pose(pose(2), 1.0, 1) == []  # key names another robot
+    assert s.drops["pose_bad_vertex"] == 1 and s.drops["pose_foreign"] == 1
+
+
+def test_end_complete_when_visited_covers_the_goal(world):
+    s = started(world)
+    outs = s.on_pose(pose(2, vertex="s3", x=9.0, y=1.0, tick=40, t=2.0), 1.0, 2)
+    (end,) = [o for o in outs if isinstance(o, RunEnd)]
+    e = end.end
+    assert (e.status, e.epoch, e.stage, e.visited, e.unreachable) == (
+        COMPLETE, 1, 1, ("s1", "s2", "s3"), ())
+    assert s.ended is end and s.t_last == 2.0
+    assert s.on_event(event(1, 1), 1.1, 1) == [] and s.on_leave("1", 1.2) == []
+
+
+def test_end_unreachable_when_a_failed_door_belief_drops_to_zero(world):
+    s = started(world)
+    n = 1
+    for want in (125_000, 31_250):
+        n += 1
+        (ns,) = stages(s.on_event(event(2, n - 1, "failed", vertex="s2", door="d23"), n, 2))
+        assert ns.reason == "failed" and dict(ns.input.beliefs)["d23"] == want
+    outs = s.on_event(event(2, n, "failed", vertex="s2", door="d23"), 9.0, 2)  # 0.0078 < 0.01
+    (end,) = outs
+    assert isinstance(end, RunEnd)
+    assert end.end.status == UNREACHABLE and end.end.unreachable == ("s3",)
+    assert s.beliefs["d23"] == 0 and s.beliefs["d12"] == 900_000
+
+
+def test_failed_naming_an_unknown_door_still_restages(world):
+    s = started(world)
+    (ns,) = stages(s.on_event(event(1, 1, "failed", door="nope"), 1.0, 1))
+    assert ns.input.beliefs == (("d12", 900_000), ("d23", 500_000))
+    assert s.drops["event_unknown_door"] == 1
+
+
+def test_paper_office_stage_one_matches_the_initial_stage_input():
+    w = load_world("paper-office")
+    s = CoordinatorState(w, "default", 3)
+    s.on_worldsim(True, 0.0)
+    outs = []
+    for r in w.robots:
+        outs += s.on_join(str(r.id), 0.0)
+        outs += s.on_pose(Pose("worldsim", r.id, 0.0, 0, r.position.x, r.position.y, 0.0,
+                               r.sector), 0.0, r.id)
+    (ns,) = stages(outs)
+    assert ns.input == StageInput.initial(w, team="default", epoch=1, stage=1)
+    assert ns.input.digest() == StageInput.initial(w, team="default", epoch=1, stage=1).digest()
+
+
+# ---- digests --------------------------------------------------------------------
+
+def test_digest_disagreements_are_detected_and_recorded(world):
+    s = started(world)
+    si = s.current.input
+    sol = solution_digest(si.digest(), (1, 2), ("W()", "W()"))
+    assert s.on_status(status(1, si, sol=sol, distance=1.5, energy=2.0, plan_ms=3.0), 1.0, 1) == []
+    assert s.on_status(status(2, si, sol=sol), 1.0, 2) == []
+    assert s.disagreements == []
+    assert (s.robots[1].distance, s.robots[1].energy, s.robots[1].plan_ms) == (1.5, 2.0, 3.0)
+    (ns,) = stages(s.on_event(event(1, 1), 2.0, 1))
+    si2 = ns.input
+    (rep,) = s.on_status(status(1, si2, input_digest="bad", sol="x"), 2.1, 1)
+    assert isinstance(rep, Report) and rep.detail["kind"] == "input"
+    assert rep.detail["stage"] == 2 and rep.detail["robots"] == [1]
+    (rep2,) = s.on_status(status(2, si2, sol="y"), 2.2, 2)
+    assert rep2.detail["kind"] == "solution" and rep2.detail["digests"] == {"x": [1], "y": [2]}
+    assert [d["kind"] for d in s.disagreements] == ["input", "solution"]
+    assert s.on_status(status(1, si, input_digest="old"), 2.3, 1) == []  # old stage: not checked
+    assert s.on_status(status(1, si2), 2.4, 2) == []  # foreign
+    assert s.drops["status_foreign"] == 1
+
+
+# ---- restart ----------------------------------------------------------------------
+
+class _Rp:
+    def __init__(self, epoch, stage, visited, beliefs, ended=False):
+        self.epoch, self.stage, self.visited, self.beliefs = epoch, stage, visited, beliefs
+        self.records, self.ended = [{"type": "stage"}], ended
+
+
+def test_resume_continues_ids_keeps_visited_and_holds_until_released(world):
+    s = CoordinatorState.resume(world, "t", 2, _Rp(3, 17, ("s1", "s2"), {"d23": 125_000}), 0.0,
+                                settle=0.5)
+    assert (s.epoch, s.next_stage, s.restart, s.held) == (4, 18, True, True)
+    s.on_worldsim(True, 0.0)
+    s.on_join("1", 0.0)
+    assert s.on_pose(pose(1), 0.1, 1) == []  # held
+    s.merge_visited(["s3x", 7, "s1"])  # junk ignored
+    s.release()
+    assert s.on_tick(0.2) == []  # settling
+    (ns,) = stages(s.on_tick(0.6))  # robot 2 never came back: only robot 1
+    assert (ns.reason, ns.input.epoch, ns.input.stage) == ("restart", 4, 18)
+    assert [m.robot for m in ns.input.members] == [1]
+    assert dict(ns.input.beliefs)["d23"] == 125_000
+
+
+def test_resume_after_an_ended_run_starts_afresh_with_monotonic_ids(world):
+    s = CoordinatorState.resume(world, "t", 2, _Rp(2, 9, ("s1", "s2", "s3"), {"d23": 0}, True), 0.0)
+    assert (s.epoch, s.next_stage, s.restart, s.held) == (3, 10, False, False)
+    assert s.visited == set() and s.beliefs["d23"] == 500_000
+
+
+def test_merge_visited_from_agents_can_complete_the_run(world):
+    s = started(world)
+    (end,) = s.merge_visited(["s3"])
+    assert end.end.status == COMPLETE
+
+
+# ---- the stage log ------------------------------------------------------------------
+
+def _si(world, epoch, stage, visited=("s1",), d23=500_000):
+    base = StageInput.initial(world, team="t", epoch=epoch, stage=stage)
+    return StageInput(base.team, epoch, stage, base.world, base.members, tuple(visited), base.goal,
+                      (("d12", 900_000), ("d23", d23)))
+
+
+def test_log_appends_and_replays(tmp_path, world):
+    p = tmp_path / "sub" / "stages.log"
+    assert replay(p).epoch == 0 and replay(p).records == []
+    with StageLog(p) as log:
+        log.append_stage(_si(world, 1, 1), "start", 0)
+        log.append_stage(_si(world, 1, 2, ("s1", "s2"), 125_000), "failed", 40)
+    rp = replay(p)
+    assert (rp.epoch, rp.stage, rp.visited, rp.ended, rp.warnings) == (1, 2, ("s1", "s2"), False, [])
+    assert rp.beliefs == {"d12": 900_000, "d23": 125_000}
+    assert [r["reason"] for r in rp.records] == ["start", "failed"]
+    assert StageInput.decode(rp.records[1]["input"]).digest() == rp.records[1]["digest"]
+    with StageLog(p) as log:
+        log.append_end(1, 2, "complete", ("s1", "s2", "s3"), ())
+    rp = replay(p)
+    assert rp.ended and rp.visited == ("s1", "s2", "s3") and rp.stages == 2
+
+
+@pytest.mark.parametrize("damage", ["truncate", "garbage", "flip", "short-header"])
+def test_log_skips_a_corrupt_tail_with_a_warning_and_reopening_cuts_it(tmp_path, world, damage):
+    p = tmp_path / "stages.log"
+    with StageLog(p) as log:
+        log.append_stage(_si(world, 1, 1), "start", 0)
+        good = p.stat().st_size
+        log.append_stage(_si(world, 1, 2, ("s1", "s2")), "done", 5)
+    data = p.read_bytes()
+    if damage == "truncate":
+        data = data[:-7]
+    elif damage == "garbage":
+        data = data + b"\xff\x00\x00\x10garbage"
+        good = len(data) - 11
+    elif damage == "flip":
+        data = data[:-3] + bytes([data[-3] ^ 0x55]) + data[-2:]
+    else:
+        data = data + b"\x00\x01"
+        good = len(data) - 2
+    p.write_bytes(data)
+    rp = replay(p)
+    assert len(rp.warnings) == 1 and rp.good_bytes == good
+    with StageLog(p) as log:  # cuts the bad tail, appends after the good prefix
+        assert p.stat().st_size == good
+        log.append_stage(_si(world, 2, 9), "restart", 7)
+    rp2 = replay(p)
+    assert rp2.warnings == [] and (rp2.epoch, rp2.stage) == (2, 9)
+
+
+def test_log_replay_gives_monotonic_ids_across_restarts(tmp_path, world):
+    p = tmp_path / "stages.log"
+    ids = []
+    for _ in range(3):
+        with StageLog(p) as log:
+            s = CoordinatorState.resume(world, "t", 2, log.replayed, 0.0, settle=0.0)
+            s.release()
+            outs = s.on_worldsim(True, 0.0)
+            for r in (1, 2):
+                outs += s.on_join(str(r), 0.0)
+            for r in (1, 2):
+                outs += s.on_pose(pose(r), 0.0, r)
+            outs += s.on_tick(1.0)
+            outs += s.on_event(event(1, s.next_stage - 1, epoch=s.epoch), 1.0, 1)
+            for o in stages(outs):
+                log.append_stage(o.input, o.reason, o.tick)
+                ids.append((o.input.epoch, o.input.stage, o.reason))
+    assert ids == [(1, 1, "start"), (1, 2, "done"), (2, 3, "restart"), (2, 4, "done"),
+                   (3, 5, "restart"), (3, 6, "done")]
+    assert ids == sorted(ids)
