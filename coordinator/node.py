@@ -101,6 +101,8 @@ class Coordinator:
                 queries = s.declare_queryable(keys.state(t), FifoChannel(64))
                 token = s.liveliness().declare_token(keys.alive(t, SENDER))
                 pending = self._query_agents(s, FifoChannel) if self.restart else []
+                if not pending:
+                    self.state.release()
                 self.query_deadline = time.monotonic() + self.cfg.query_timeout
                 announce_ready("coordinator", team=t, epoch=self.state.epoch,
                                next_stage=self.state.next_stage, restart=int(self.restart),
