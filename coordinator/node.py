@@ -100,21 +100,21 @@ class Coordinator:
                 statuses = s.declare_subscriber(keys.all_status(t), RingChannel(1024))
                 queries = s.declare_queryable(keys.state(t), FifoChannel(64))
                 token = s.liveliness().declare_token(keys.alive(t, SENDER))
-                pending = self._query_agents(s, FifoChannel) if self.restart else []
-                if not pending:
-                    self.state.release()
-                self.query_deadline = time.monotonic() + self.cfg.query_timeout
+                self._session = s
+                self._pending: dict[int, tuple[object, float]] = {}
+                self._queried: set[int] = set()
+                self.state.release()  # held again while recovery queries are out
                 announce_ready("coordinator", team=t, epoch=self.state.epoch,
                                next_stage=self.state.next_stage, restart=int(self.restart),
                                log=self.cfg.log)
                 try:
-                    return self._loop(alive, poses, events, statuses, queries, pending)
+                    return self._loop(alive, poses, events, statuses, queries)
                 finally:
                     token.undeclare()
         finally:
             self.log.close()
 
-    def _loop(self, alive, poses, events, statuses, queries, pending) -> int:
+    def _loop(self, alive, poses, events, statuses, queries) -> int:
         st = self.state
         while not self.stop.is_set():
             busy = False
@@ -137,8 +137,8 @@ class Coordinator:
                 msg = self._decode(smp, Status, "status")
                 if msg is not None:
                     self._emit(st.on_status(msg, now, keys.parse_robot(str(smp.key_expr))))
-            if pending:
-                busy |= self._poll_agents(pending, now)
+            if self._pending:
+                busy |= self._poll_agents(now)
             for q in _drain(queries):
                 busy = True
                 self._answer(q)
@@ -165,6 +165,8 @@ class Coordinator:
         if role == "worldsim":
             return self.state.on_worldsim(put, now)
         if role == "agent" and ident is not None:
+            if put:
+                self._query_agent(ident, now)
             return self.state.on_join(ident, now) if put else self.state.on_leave(ident, now)
         return []
 
@@ -175,32 +177,39 @@ class Coordinator:
             self.drops.drop(f"{what}_decode")
             return None
 
-    def _query_agents(self, s, FifoChannel) -> list:
-        """Ask every world robot's agent for its state (restart recovery)."""
-        out = []
-        for r in sorted(self.state.world_ids):
-            out.append((r, s.get(keys.agent_state(self.team, r), FifoChannel(16),
-                                 timeout=self.cfg.query_timeout)))
-        return out
+    def _query_agent(self, ident: str, now: float) -> None:
+        """After a restart, ask a joining agent for its state before the first stage forms."""
+        from zenoh.handlers import FifoChannel
 
-    def _poll_agents(self, pending: list, now: float) -> bool:
+        if not (self.restart and self.state.current is None and ident.isdigit()):
+            return
+        r = int(ident)
+        if r not in self.state.world_ids or r in self._queried:
+            return
+        self._queried.add(r)
+        h = self._session.get(keys.agent_state(self.team, r), FifoChannel(16),
+                              timeout=self.cfg.query_timeout)
+        self._pending[r] = (h, now + self.cfg.query_timeout + 0.5)
+        self.state.held = True
+
+    def _poll_agents(self, now: float) -> bool:
         import zenoh
 
         busy = False
-        for item in list(pending):
-            r, h = item
+        for r, (h, deadline) in list(self._pending.items()):
             while True:
                 try:
                     reply = h.try_recv()
                 except zenoh.ZError:  # the query is over
-                    pending.remove(item)
-                    break
+                    reply = None
+                    deadline = 0.0
                 if reply is None:
                     break
                 busy = True
                 self._on_agent_reply(r, reply, now)
-        if not pending or now > self.query_deadline + 0.5:
-            pending.clear()
+            if now > deadline:
+                del self._pending[r]
+        if not self._pending:
             self.state.release()
             self.out(f"RECOVER agents={sorted(self.run_info.agent_replies)} "
                      f"visited={len(self.state.visited)}/{len(self.state.goal)}")

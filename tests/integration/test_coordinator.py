@@ -152,3 +152,73 @@ def test_coordinator_process_stages_over_zenoh(tmp_path):
     rp = replay(log)
     assert [(r["epoch"], r["stage"], r["reason"]) for r in rp.records] == [
         (1, 1, "start"), (1, 2, "done"), (1, 3, "leave")]
+
+
+def test_coordinator_restarts_from_its_log_merges_agents_visited_and_ends(tmp_path):
+    from zenoh.handlers import FifoChannel
+
+    world = load_world("paper-office")
+    goal = list(world.goal)
+    (port,) = free_ports(1)
+    ep = f"tcp/127.0.0.1:{port}"
+    log = tmp_path / "stages.log"
+    summary = tmp_path / "summary.json"
+    cmd = python_cmd("coordinator", "--world", "paper-office", "--robots", "2", "--log", str(log),
+                     "--summary", str(summary), "--team", TEAM, "--listen", ep,
+                     "--settle", "0.2", "--query-timeout", "1.0")
+    with Supervisor(log_dir=tmp_path / "logs") as sup:
+        first = sup.start("coordinator", cmd)
+        first.wait_ready(20.0)
+        with open_session(ZenohArgs(team=TEAM, connect=(ep,))) as s:
+            stages = s.declare_subscriber(keys.stage(TEAM), FifoChannel(64))
+            ends = s.declare_subscriber(keys.end(TEAM), FifoChannel(8))
+            # robot 1's agent has seen every goal sector but s12 (worldsim poses the
+            # coordinator missed while it was down); robot 2's agent knows less
+            answers = {1: goal[:-1], 2: ["s9"]}
+            qs = [s.declare_queryable(keys.agent_state(TEAM, r),
+                                      lambda q, r=r: q.reply(keys.agent_state(TEAM, r), msgpack.packb(
+                                          {"visited": answers[r], "epoch": 1, "stage": 1})))
+                  for r in (1, 2)]
+            toks = [s.liveliness().declare_token(keys.alive(TEAM, "worldsim"))] + [
+                s.liveliness().declare_token(keys.alive(TEAM, "agent", r)) for r in (1, 2)]
+            tick, msg = 0, None
+            while msg is None and tick < 200:
+                tick += 1
+                _poses(s, world, tick, robots=(1, 2))
+                smp = _recv(stages, 0.05)
+                msg = smp and decode(smp.payload.to_bytes(), Stage)
+            assert msg is not None and (msg.epoch, msg.stage) == (1, 1)
+            first.signal(signal.SIGKILL)  # a crash: no summary, no end
+            assert first.proc.wait(timeout=5) == -signal.SIGKILL
+
+            second = sup.start("coordinator2", cmd)
+            ready = second.wait_ready(20.0)
+            assert "epoch=2" in ready and "next_stage=2" in ready and "restart=1" in ready
+            msg2 = None
+            while msg2 is None and tick < 400:
+                tick += 1
+                _poses(s, world, tick, robots=(1, 2))
+                smp = _recv(stages, 0.05)
+                msg2 = smp and decode(smp.payload.to_bytes(), Stage)
+            assert msg2 is not None, second.lines[-10:]
+            si = StageInput.decode(msg2.input)
+            assert (msg2.reason, msg2.epoch, msg2.stage) == ("restart", 2, 2)
+            assert list(si.visited) == goal[:-1] and [m.robot for m in si.members] == [1, 2]
+
+            # robot 2 reaches the last unexplored sector: the end
+            s.put(keys.pose(TEAM, 2), encode(Pose(sender="worldsim", robot=2, t=99.0, tick=tick + 1,
+                                                  x=1.0, y=1.0, theta=0.0, vertex=goal[-1])))
+            smp = _recv(ends, 5.0)
+            assert smp is not None, second.lines[-10:]
+            end = decode(smp.payload.to_bytes(), End)
+            assert (end.status, end.epoch, end.stage, list(end.visited)) == ("complete", 2, 2, goal)
+            assert second.proc.wait(timeout=5) == 0
+            for x in toks + qs:
+                x.undeclare()
+    assert any(ln.startswith("END status=complete stages=1 visited=12/12") for ln in second.lines)
+    summ = json.loads(summary.read_text())
+    assert summ["status"] == "complete" and summ["epoch"] == 2 and summ["sim_time"] > 0
+    from coordinator.log import replay
+
+    rp = replay(log)
+    assert [r["type"] for r in rp.records] == ["stage", "stage", "end"] and rp.ended
