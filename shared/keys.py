@@ -28,13 +28,13 @@ __all__ = [
 ]
 
 ROOT = "nashteam"
-ID_RE = re.compile(r"^[a-z0-9_-]{1,64}$")
+ID_RE = re.compile(r"[a-z0-9_-]{1,64}")
 
 
 def check_id(x: str | int, what: str = "id") -> str:
     """A key chunk, validated: [a-z0-9_-]{1,64}."""
     s = str(x)
-    if not ID_RE.match(s):
+    if not ID_RE.fullmatch(s):
         raise ValueError(f"{what} {s!r} is not made of [a-z0-9_-]")
     return s
 

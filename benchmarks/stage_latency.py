@@ -1,0 +1,183 @@
+"""Stage latency: first-finisher event -> every agent holds its new action.
+
+Starts the real coordinator and N real agent processes on loopback; this process plays
+worldsim (liveliness token and poses, no physics: robots stay at their starts) and the
+finisher: it publishes a `done` event for the current stage on behalf of one robot and
+waits until every agent's status for the next stage has arrived (each status is
+published the moment its replica has planned the stage, so arrival is an upper bound of
+"holds its new action"). Next to it, in the same run, the plain Zenoh put-to-callback
+latency between two processes.
+
+    python benchmarks/stage_latency.py [--agents 3 10] [--stages 200]
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import subprocess
+import sys
+import threading
+import time
+
+from shared import keys
+from shared.messages import DecodeError, Event, Pose, Stage, Status, decode, encode
+from shared.quant import qpos
+from shared.supervise import Supervisor, free_ports, python_cmd
+from shared.transport import ZenohArgs, open_session
+from shared.worldfile import load_world
+
+_ECHO = r"""
+import sys, time, zenoh, json
+from shared.transport import ZenohArgs, open_session
+lat = []
+with open_session(ZenohArgs(listen=(sys.argv[1],))) as s:
+    def cb(sample):
+        lat.append(time.monotonic_ns() - int(sample.payload.to_bytes()))
+    s.declare_subscriber("bench/ping", cb)
+    print("READY", flush=True)
+    sys.stdin.readline()
+print(json.dumps(lat), flush=True)
+"""
+
+
+def plain_latency(n: int = 1000) -> list[float]:
+    """Put-to-callback latency (ms) between this process and a child, same clock."""
+    port = free_ports(1)[0]
+    ep = f"tcp/127.0.0.1:{port}"
+    child = subprocess.Popen([sys.executable, "-c", _ECHO, ep], stdin=subprocess.PIPE,
+                             stdout=subprocess.PIPE, text=True)
+    try:
+        assert child.stdout.readline().startswith("READY")
+        with open_session(ZenohArgs(connect=(ep,))) as s:
+            pub = s.declare_publisher("bench/ping", express=True)
+            time.sleep(0.3)
+            for _ in range(n):
+                pub.put(str(time.monotonic_ns()).encode())
+                time.sleep(0.002)
+            time.sleep(0.2)
+        out, _ = child.communicate("\n", timeout=10)
+        import json
+        return [x / 1e6 for x in json.loads(out.strip().splitlines()[-1])]
+    finally:
+        if child.poll() is None:
+            child.kill()
+            child.wait()
+
+
+def stage_latency(world_name: str, n_agents: int, stages: int) -> list[float]:
+    world = load_world(world_name)
+    robots = [r.id for r in world.robots[:n_agents]]
+    ports = free_ports(2 + n_agents)
+    ep = [f"tcp/127.0.0.1:{p}" for p in ports]
+    lat: list[float] = []
+    with Supervisor() as sup:
+        with open_session(ZenohArgs(listen=(ep[0],))) as s:
+            token = s.liveliness().declare_token(keys.alive("default", "worldsim"))
+            got: dict[tuple[int, int], set[int]] = {}
+            cond = threading.Condition()
+            current: list[tuple[int, int]] = [(0, 0)]
+
+            def on_status(sample):
+                try:
+                    st = decode(sample.payload.to_bytes(), Status)
+                except DecodeError:
+                    return
+                with cond:
+                    got.setdefault((st.epoch, st.stage), set()).add(st.robot)
+                    cond.notify_all()
+
+            def on_stage(sample):
+                try:
+                    m = decode(sample.payload.to_bytes(), Stage)
+                except DecodeError:
+                    return
+                with cond:
+                    current[0] = max(current[0], (m.epoch, m.stage))
+                    cond.notify_all()
+
+            s.declare_subscriber(keys.all_status("default"), on_status)
+            s.declare_subscriber(keys.stage("default"), on_stage)
+            pubs = {r: s.declare_publisher(keys.pose("default", r)) for r in robots}
+            evs = {r: s.declare_publisher(keys.event("default", r), express=True) for r in robots}
+            starts = {r.id: r for r in world.robots}
+
+            def poses(tick: int) -> None:
+                for r in robots:
+                    st = starts[r]
+                    pubs[r].put(encode(Pose("worldsim", r, tick * 0.05, tick, st.position.x,
+                                            st.position.y, 0.0, st.sector)))
+
+            co = sup.start("coordinator", python_cmd(
+                "coordinator", "--world", world_name, "--robots", str(n_agents),
+                "--listen", ep[1], "--connect", ep[0], "--log", f"/tmp/stage-bench-{ports[1]}.log"))
+            co.wait_ready(30)
+            for i, r in enumerate(robots):
+                sup.start(f"agent-{r}", python_cmd("agent", "--id", str(r), "--world", world_name,
+                                                    "--listen", ep[2 + i], "--connect", ep[0],
+                                                    "--connect", ep[1], "--quiet"))
+            for r in robots:
+                sup.get(f"agent-{r}").wait_ready(30)
+            tick = 0
+            deadline = time.monotonic() + 30
+            while current[0] == (0, 0) and time.monotonic() < deadline:
+                tick += 1
+                poses(tick)
+                time.sleep(0.05)
+            for k in range(stages):
+                with cond:
+                    sid = current[0]
+                    cond.wait_for(lambda: got.get(sid, set()) >= set(robots), timeout=5)
+                r = robots[k % len(robots)]
+                st = starts[r]
+                t0 = time.perf_counter()
+                evs[r].put(encode(Event(str(r), r, sid[0], sid[1], "done", st.sector,
+                                        qpos(st.position.x), qpos(st.position.y))))
+                with cond:
+                    ok = cond.wait_for(lambda: current[0] > sid and
+                                       got.get(current[0], set()) >= set(robots), timeout=5)
+                if ok:
+                    lat.append((time.perf_counter() - t0) * 1000.0)
+            token.undeclare()
+    return lat
+
+
+def _generated(robots: int) -> str:
+    """A generated office (about 100 vertices) with enough robots, as a temporary file."""
+    import json
+    import tempfile
+
+    from shared.worldgen import generate, to_json
+
+    f = tempfile.NamedTemporaryFile("w", suffix=".json", delete=False)
+    json.dump(to_json(generate(rooms=30, seed=1, robots=robots)), f)
+    f.close()
+    return f.name
+
+
+def pct(xs: list[float], p: float) -> float:
+    xs = sorted(xs)
+    return xs[min(len(xs) - 1, int(round(p / 100 * (len(xs) - 1))))]
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--agents", type=int, nargs="+", default=[3, 10])
+    ap.add_argument("--stages", type=int, default=200)
+    a = ap.parse_args()
+    plain = plain_latency()
+    print("| path | agents | samples | p50 ms | p99 ms | target |")
+    print("|---|---|---|---|---|---|")
+    print(f"| plain Zenoh put -> callback (peer to peer) | - | {len(plain)} | "
+          f"{statistics.median(plain):.3f} | {pct(plain, 99):.3f} | - |")
+    for n in a.agents:
+        world = "paper-office" if n <= 3 else _generated(n)
+        lat = stage_latency(world, n, a.stages)
+        label = "paper-office" if n <= 3 else "generated office, ~100 vertices"
+        print(f"| done event -> all agents hold the new action ({label}) | {n} | {len(lat)} | "
+              f"{statistics.median(lat):.3f} | {pct(lat, 99):.3f} | p50 < 2, p99 < 10 (10 agents) |",
+              flush=True)
+
+
+if __name__ == "__main__":
+    main()
