@@ -54,7 +54,7 @@ class StageInput:
     game: str = "team"
     energy: str = "physical"
     planner: str = "game"
-    _digest: list = field(default_factory=list, compare=False, repr=False)
+    _digest: list = field(default_factory=list, init=False, compare=False, repr=False)
 
     def __post_init__(self) -> None:
         ids = [m.robot for m in self.members]
@@ -82,7 +82,7 @@ class StageInput:
 
     @classmethod
     def from_tuple(cls, t) -> "StageInput":
-        if not isinstance(t, list) or len(t) != 12 or t[0] != SCHEMA:
+        if not isinstance(t, list) or len(t) != 12 or not _is_int(t[0]) or t[0] != SCHEMA:
             raise ValueError("not a stage input of schema %d" % SCHEMA)
         _, team, epoch, stage, world, members, visited, goal, beliefs, game, energy, planner = t
         _check(isinstance(team, str) and isinstance(world, str), "team/world")

@@ -109,9 +109,6 @@ def test_every_field_changes_the_digest(change):
     assert StageInput(**fields).digest() != SMALL.digest()
 
 
-@pytest.mark.xfail(strict=True, reason="core bug in shared/stage.py: the digest cache `_digest` "
-                   "is an init field, so dataclasses.replace shares the cached list and the "
-                   "copy reports the original's digest (fix: field(..., init=False))")
 def test_replace_does_not_reuse_a_stale_digest():
     s = StageInput.initial(PAPER)
     s.digest()
@@ -161,8 +158,6 @@ def test_decode_rejects_garbage_and_wrong_schema(data):
         StageInput.decode(data)
 
 
-@pytest.mark.xfail(strict=True, reason="core bug: decode accepts a schema field that is "
-                   "not the integer 1 (true, 1.0) because it compares with !=")
 @pytest.mark.parametrize("schema", [True, 1.0])
 def test_decode_rejects_a_schema_of_the_wrong_type(schema):
     with pytest.raises(ValueError):
