@@ -68,7 +68,11 @@ def run(args: argparse.Namespace) -> int:
     stop = stop_event()
     from coordinator.log import LogError
 
+    import zenoh
+
     try:
         return run_node(cfg, stop)
     except LogError as e:
         raise UsageError(str(e)) from None
+    except zenoh.ZError as e:  # e.g. the listen port is taken, nothing to connect to
+        raise UsageError(f"cannot open the Zenoh session: {e}") from None

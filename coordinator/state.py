@@ -9,7 +9,8 @@ logs and broadcasts in order. The rules are those of docs/protocol.md:
 - stage 1 (reason `start`) forms when the expected robots (the world's first N ids) are
   all members with poses and worldsim is alive; after a restart (a replayed log) the
   first stage (reason `restart`) forms when worldsim is alive, at least one member is
-  alive, every member has a pose and `settle` seconds have passed since start;
+  alive, every member has a pose, `settle` seconds have passed since start and the
+  adapter has released its hold (it holds while agents' state queries are out);
 - stage n+1 forms on the first `done` / `failed` / `vertex` event of stage n from one
   of its members (duplicates, stale or future stage ids, non-members and events whose
   key names another robot are ignored and counted), and when a robot joins (once it

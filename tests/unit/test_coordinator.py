@@ -356,3 +356,28 @@ def test_log_replay_gives_monotonic_ids_across_restarts(tmp_path, world):
     assert ids == [(1, 1, "start"), (1, 2, "done"), (2, 3, "restart"), (2, 4, "done"),
                    (3, 5, "restart"), (3, 6, "done")]
     assert ids == sorted(ids)
+
+
+def test_bundled_tiny_world_ends_unreachable_once_both_doors_to_r1_are_known_closed():
+    try:
+        w = load_world("tiny")
+    except Exception:
+        pytest.skip("shared/worlds/tiny.json is not there")
+    s = CoordinatorState(w, "t", 2)
+    s.on_worldsim(True, 0.0)
+    outs = []
+    for r in w.robots:
+        outs += s.on_join(str(r.id), 0.0)
+        outs += s.on_pose(Pose("worldsim", r.id, 0.0, 0, r.position.x, r.position.y, 0.0,
+                               r.sector), 0.0, r.id)
+    assert len(stages(outs)) == 1 and s.visited == {"c1", "r2"}
+    s.on_pose(Pose("worldsim", 1, 1.0, 20, 5.0, 1.0, 0.0, "c2"), 1.0, 1)
+    assert s.visited == {"c1", "r2", "c2"} and s.ended is None
+    last = []
+    for door in ("d1-3",) * 4 + ("d1-2",) * 4:
+        assert s.ended is None
+        last = s.on_event(event(1, s.current.input.stage, "failed", vertex="c2", door=door,
+                                x=5.0, y=1.0), 2.0, 1)
+    (end,) = last
+    assert end.end.status == UNREACHABLE and end.end.unreachable == ("r1",)
+    assert s.beliefs["d1-3"] == 0 and s.beliefs["d1-2"] == 0 and s.beliefs["d2-4"] == 500_000
