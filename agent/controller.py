@@ -1,0 +1,531 @@
+"""The agent's behaviour-based controller: one operator in, (v, omega) out, 20 Hz.
+
+`Controller.set_operator` starts an operator (FindDoor, TraverseDoor, GoTo, Wait) from
+a vertex; `Controller.step` turns the pose and the 8 range readings of one control tick
+into a `Command`. It is pure and deterministic: no clock (time is an argument), no
+randomness, no I/O; the same calls give the same commands.
+
+How an operator drives (see `agent.behaviours` for the behaviours and profiles):
+- Its goal point comes from the reconstruction's termination semantics
+  (`Model.end_point`): FindDoor drives at the door centre, TraverseDoor along the
+  door's normal to beyond its exit point (r + hysteresis + 0.12 m from the centre, so
+  the localisation reports the sector), GoTo at the portal and 0.15 m on across it.
+- The straight line from where the robot is to that point is the planned path whenever
+  it keeps `robot radius + 0.05` m from every known wall (the map's sector walls with
+  their door gaps) and `r + 0.08` m from every other door's centre (entering a foreign
+  door disc would change the robot's vertex). Otherwise the path goes through the one
+  waypoint that makes it shortest while clear (a 0.1 m lattice over the operator's
+  sectors plus the door's centre line): this is how a door is approached and passed
+  aligned with it. Goal seeking pursues the planned legs (turning in place first when
+  the heading error is large), so a free drive is the planner's straight line.
+- Avoidance and wall following react to obstacles the map does not explain.
+- Done the first tick `vertex == target`; failed "timeout" when the remaining path
+  length has not dropped by 0.05 m for `progress_timeout` s; failed "door closed" when
+  the front rays see an obstacle on the gap of the operator's door within 1.3 m.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Sequence
+
+import numpy as np
+
+from agent.behaviours import (N_RAYS, PROFILES, RAY_ANGLES, Profile, Situation, arbitrate,
+                              heading_error, turning_phase)
+from shared.actions import FD, GT, TD, WAIT, Action
+from shared.model import Model
+from shared.world import Sector, World, shared_wall
+
+__all__ = ["Command", "Controller", "RUNNING", "DONE", "FAILED", "IDLE", "map_walls",
+           "RANGE_ORIGINS"]
+
+RUNNING, DONE, FAILED, IDLE = "running", "done", "failed", "idle"
+RANGE_ORIGINS = ("rim", "centre")
+
+_WALL_MARGIN = 0.05  # m beyond the robot radius kept from known walls
+_DISC_MARGIN = 0.08  # m beyond r kept from foreign door centres
+_TD_BEYOND = 0.12  # m beyond r + hysteresis a TraverseDoor drives
+_GT_BEYOND = 0.15  # m beyond the portal a GoTo drives
+_LOOKAHEAD = 0.5  # m, goal seeking's pursuit look-ahead
+_LOOKAHEAD_DOOR = 0.25  # m, the door passage's
+_WAYPOINT_REACHED = 0.1  # m
+_REPLAN_OFF = 0.3  # m off the planned leg that makes the path be planned again
+_PROGRESS = 0.05  # m of progress that resets the progress timer
+_UNEXPECTED = 0.1  # m shorter than the map's prediction makes a reading unexpected
+_CLOSED_REACH = 1.3  # m from the door centre within which a closed door is judged
+_CLOSED_ON_GAP = 0.08  # m: a hit this near the gap segment is on the door
+_CLOSED_TICKS = 2  # consecutive ticks that confirm a closed door
+_LATTICE = 0.1  # m
+
+
+@dataclass(frozen=True)
+class Command:
+    """One control tick's answer: set-points and the operator's state.
+
+    state is "running", "done" (the first tick the target vertex is reached, and every
+    tick after until a new operator), "failed" (reason "timeout" or "door closed",
+    door = the door's id when one was found closed) or "idle" (Wait, or no operator).
+    """
+
+    vel: float
+    omega: float
+    state: str
+    reason: str = ""
+    door: str = ""
+
+
+# ---- map geometry -------------------------------------------------------------
+
+def map_walls(world: World) -> np.ndarray:
+    """The known walls, (M, 2, 2): every sector side minus links and door gaps (2r)."""
+    links = {frozenset(p) for p in world.links}
+    segs: set[tuple[float, float, float, float]] = set()
+    for s in world.sectors:
+        for axis, at, lo, hi in _sides(s):
+            holes = []
+            for o in world.sectors:
+                if o is s:
+                    continue
+                wall = shared_wall(s, o)
+                if wall is None or wall.axis != axis or abs(wall.at - at) > 1e-9:
+                    continue
+                if frozenset((s.id, o.id)) in links:
+                    holes.append((wall.lo, wall.hi))
+                for d in world.doors:
+                    if set(d.sectors) == {s.id, o.id}:
+                        along = d.cx if axis == "h" else d.cy
+                        holes.append((along - d.radius, along + d.radius))
+            for a, b in _subtract(lo, hi, holes):
+                key = (a, at, b, at) if axis == "h" else (at, a, at, b)
+                segs.add(tuple(round(x, 9) for x in key))
+    arr = np.array(sorted(segs), dtype=np.float64).reshape(-1, 2, 2)
+    return arr
+
+
+def _sides(s: Sector):
+    return (("h", s.ymin, s.xmin, s.xmax), ("h", s.ymax, s.xmin, s.xmax),
+            ("v", s.xmin, s.ymin, s.ymax), ("v", s.xmax, s.ymin, s.ymax))
+
+
+def _subtract(lo: float, hi: float, holes) -> list[tuple[float, float]]:
+    out, cur = [], lo
+    for a, b in sorted(holes):
+        if b <= cur:
+            continue
+        if a > cur:
+            out.append((cur, min(a, hi)))
+        cur = max(cur, b)
+        if cur >= hi:
+            break
+    if cur < hi:
+        out.append((cur, hi))
+    return [(a, b) for a, b in out if b - a > 1e-9]
+
+
+def _pt_seg(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Distance from points p to segments ab (broadcasting over leading axes)."""
+    ab = b - a
+    ap = p - a
+    l2 = np.sum(ab * ab, axis=-1)
+    t = np.clip(np.sum(ap * ab, axis=-1) / np.where(l2 > 0.0, l2, 1.0), 0.0, 1.0)
+    d = ap - t[..., None] * ab
+    return np.sqrt(np.sum(d * d, axis=-1))
+
+
+def _cross(o: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    return (a[..., 0] - o[..., 0]) * (b[..., 1] - o[..., 1]) - (a[..., 1] - o[..., 1]) * (
+        b[..., 0] - o[..., 0])
+
+
+def seg_dist(a: np.ndarray, b: np.ndarray, c: np.ndarray, d: np.ndarray) -> np.ndarray:
+    """Distance between segments ab and cd (broadcasting), 0 where they cross."""
+    m = np.minimum(np.minimum(_pt_seg(a, c, d), _pt_seg(b, c, d)),
+                   np.minimum(_pt_seg(c, a, b), _pt_seg(d, a, b)))
+    cross = (_cross(c, d, a) * _cross(c, d, b) < 0.0) & (_cross(a, b, c) * _cross(a, b, d) < 0.0)
+    return np.where(cross, 0.0, m)
+
+
+@dataclass(frozen=True, slots=True)
+class _Obstacles:
+    """Segments (discs are zero-length segments) and the clearance each must be kept."""
+
+    a: np.ndarray  # (M, 2)
+    b: np.ndarray  # (M, 2)
+    clear: np.ndarray  # (M,)
+
+
+def plan_path(p, g, obs: _Obstacles, candidates: np.ndarray) -> tuple[tuple[float, float], ...]:
+    """The planned path from p to g: (g,) when the straight line is clear, else the
+    shortest clear path through one candidate waypoint, else (g,) (reactive fallback).
+
+    A leg must keep each obstacle's clearance, or as much as its end at p or g already
+    has (a robot already close to something may leave it).
+    """
+    P = np.asarray(p, dtype=np.float64)
+    G = np.asarray(g, dtype=np.float64)
+    gp = (float(G[0]), float(G[1]))
+    if obs.a.shape[0] == 0:
+        return (gp,)
+    dp = _pt_seg(P[None, :], obs.a, obs.b)
+    dg = _pt_seg(G[None, :], obs.a, obs.b)
+    req_p = np.minimum(obs.clear, dp - 1e-3)
+    req_g = np.minimum(obs.clear, dg - 1e-3)
+    direct = seg_dist(P[None, :], G[None, :], obs.a, obs.b)
+    if np.all(direct >= np.minimum(req_p, req_g)):
+        return (gp,)
+    if candidates.shape[0] == 0:
+        return (gp,)
+    C = candidates[:, None, :]
+    ok1 = np.all(seg_dist(P[None, None, :], C, obs.a[None], obs.b[None]) >= req_p[None], axis=1)
+    cand = candidates[ok1]
+    if cand.shape[0] == 0:
+        return (gp,)
+    C = cand[:, None, :]
+    ok2 = np.all(seg_dist(C, G[None, None, :], obs.a[None], obs.b[None]) >= req_g[None], axis=1)
+    cand = cand[ok2]
+    if cand.shape[0] == 0:
+        return (gp,)
+    cost = np.hypot(*(cand - P).T) + np.hypot(*(G - cand).T)
+    w = cand[int(np.argmin(cost))]
+    return ((float(w[0]), float(w[1])), gp)
+
+
+def _lattice(rects: Sequence[tuple[float, float, float, float]], inset: float) -> np.ndarray:
+    pts = []
+    for x0, y0, x1, y1 in rects:
+        xs = np.arange(math.ceil((x0 + inset) / _LATTICE), math.floor((x1 - inset) / _LATTICE) + 1)
+        ys = np.arange(math.ceil((y0 + inset) / _LATTICE), math.floor((y1 - inset) / _LATTICE) + 1)
+        if xs.size and ys.size:
+            gx, gy = np.meshgrid(xs * _LATTICE, ys * _LATTICE)
+            pts.append(np.stack([gx.ravel(), gy.ravel()], axis=1))
+    return np.concatenate(pts) if pts else np.zeros((0, 2))
+
+
+def _raycast(x: float, y: float, th: float, walls: np.ndarray, reach: float) -> np.ndarray:
+    """Distance from (x, y) along each of the 8 rays to the first wall (inf if none)."""
+    ang = th + np.asarray(RAY_ANGLES)
+    dx, dy = np.cos(ang)[:, None], np.sin(ang)[:, None]
+    ax, ay = walls[:, 0, 0][None], walls[:, 0, 1][None]
+    ex, ey = (walls[:, 1, 0] - walls[:, 0, 0])[None], (walls[:, 1, 1] - walls[:, 0, 1])[None]
+    den = dx * ey - dy * ex
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = ((ax - x) * ey - (ay - y) * ex) / den
+        u = ((ax - x) * dy - (ay - y) * dx) / den
+    hit = (np.abs(den) > 1e-12) & (t >= 0.0) & (u >= -1e-9) & (u <= 1.0 + 1e-9) & (t <= reach)
+    t = np.where(hit, t, np.inf)
+    return t.min(axis=1)
+
+
+# ---- the controller -----------------------------------------------------------
+
+@dataclass(frozen=True, slots=True)
+class _Door:
+    id: str
+    c: tuple[float, float]
+    along: tuple[float, float]  # unit vector along the wall
+    r: float
+
+
+class Controller:
+    """Executes one operator at a time from pose and 8 range readings; see the module doc.
+
+    range_origin: "rim" (ranges from the robot's rim, as `worldsim.physics` measures
+    them) or "centre". sensor_range: the readings' cap (m). max_alpha: the angular
+    acceleration (rad/s^2) the heading control plans its braking with.
+    """
+
+    def __init__(self, model: Model, max_speed: float = 0.5, max_omega: float = 2.0,
+                 progress_timeout: float = 8.0, range_origin: str = "rim",
+                 sensor_range: float = 4.0, max_alpha: float = 3.0):
+        if range_origin not in RANGE_ORIGINS:
+            raise ValueError(f"range_origin must be one of {RANGE_ORIGINS}, not {range_origin!r}")
+        if max_speed <= 0 or max_omega <= 0 or progress_timeout <= 0:
+            raise ValueError("max_speed, max_omega and progress_timeout must be positive")
+        self.model = model
+        self.max_speed = float(max_speed)
+        self.max_omega = float(max_omega)
+        self.progress_timeout = float(progress_timeout)
+        self.range_origin = range_origin
+        self.sensor_range = float(sensor_range)
+        self.max_alpha = float(max_alpha)
+        world = model.world
+        self.radius = world.params.robot_diameter / 2.0
+        self.walls = map_walls(world)
+        self._doors = tuple(self._door_geom(model, j) for j in range(len(world.doors)))
+        self._reset(None, WAIT, (0.0, 0.0, 0.0), 0.0)
+
+    # ---- public API -----------------------------------------------------------
+
+    @property
+    def action(self) -> Action:
+        return self._action
+
+    @property
+    def state(self) -> str:
+        return self._state
+
+    @property
+    def path(self) -> tuple[tuple[float, float], ...]:
+        """The planned path: the leg's start, then its waypoints, the goal point last."""
+        return (self._leg_start,) + self._path[self._leg:]
+
+    def set_operator(self, vertex: int, action: Action, pose: tuple[float, float, float],
+                     t: float) -> None:
+        """Start executing `action` from `vertex`; the same action while running carries on."""
+        if action == self._action and vertex == self._vertex and self._state == RUNNING:
+            return
+        self._reset(vertex, action, pose, t)
+
+    def step(self, t: float, pose: tuple[float, float, float], ranges: Sequence[float],
+             vertex: int | None) -> Command:
+        """One control tick: the set-points for this pose and scan, and the operator's state."""
+        if len(ranges) != N_RAYS:
+            raise ValueError(f"expected {N_RAYS} ranges, got {len(ranges)}")
+        a = self._action
+        if self._state in (DONE, FAILED):
+            return Command(0.0, 0.0, self._state, self._reason, self._failed_door)
+        if a.is_wait or self._vertex is None:
+            return Command(0.0, 0.0, IDLE)
+        if vertex == a.target:
+            self._state = DONE
+            return Command(0.0, 0.0, DONE)
+        x, y, th = (float(pose[0]), float(pose[1]), float(pose[2]))
+        rim = self._rim(ranges)
+        unexpected = self._unexpected(x, y, th, rim)
+        prof = PROFILES[a.op]
+        closed = self._closed_door(x, y, th, rim, unexpected, prof)
+        if closed:
+            return self._fail("door closed", closed)
+        self._follow_path(x, y)
+        remaining = self._remaining(x, y)
+        if remaining < self._best - _PROGRESS:
+            self._best, self._t_best = remaining, t
+        elif t - self._t_best > self.progress_timeout:
+            return self._fail("timeout", "")
+        self._update_escape(t, x, y, th, unexpected, remaining, prof)
+        target = self._pursuit(x, y, _LOOKAHEAD)
+        err = heading_error((x, y, th), target)
+        self._turning = turning_phase(self._turning, err)
+        sit = Situation(
+            pose=(x, y, th), ranges=rim, unexpected=unexpected, target=target,
+            target_door=self._pursuit(x, y, _LOOKAHEAD_DOOR), final=self._path[-1],
+            near_door=self._near_door(x, y, prof), halt=False, escape=self._escape,
+            side=self._side, turning=self._turning, max_speed=self.max_speed,
+            max_omega=self.max_omega * prof.omega, max_alpha=self.max_alpha)
+        vote = arbitrate(sit, prof)
+        self.last_vote = vote
+        vel = min(max(vote.vel, -0.1 * self.max_speed), self.max_speed)
+        omega = min(max(vote.omega, -self.max_omega), self.max_omega)
+        return Command(vel, omega, RUNNING)
+
+    # ---- operator set-up ------------------------------------------------------
+
+    def _reset(self, vertex, action: Action, pose, t: float) -> None:
+        self._vertex = vertex
+        self._action = action
+        self._state = IDLE if action.is_wait or vertex is None else RUNNING
+        self._reason = ""
+        self._failed_door = ""
+        self._closed_count = 0
+        self._escape = False
+        self._side = 1
+        self._escape_since = 0.0
+        self._escape_from = math.inf
+        self._turning = False
+        self._t_best = t
+        self.last_vote = None
+        p = (float(pose[0]), float(pose[1]))
+        self._door = None
+        self._leg_start = p
+        self._path: tuple[tuple[float, float], ...] = (p,)
+        self._leg = 0
+        if self._state != RUNNING:
+            self._best = 0.0
+            return
+        m = self.model
+        if action.op == FD:
+            self._door = self._doors[action.target - m.n_sectors]
+        elif action.op == TD:
+            self._door = self._doors[vertex - m.n_sectors]
+        self._goal = self._goal_point(vertex, action, p)
+        self._obstacles = self._obstacles_for(vertex, action)
+        self._candidates = self._candidates_for(vertex, action)
+        self._plan(p)
+
+    def _goal_point(self, vertex: int, a: Action, p) -> tuple[float, float]:
+        m = self.model
+        if a.op == FD:
+            return self._door.c
+        end = m.end_point(vertex, a, p)
+        if a.op == TD:
+            d = self._door
+            k = (d.r + m.hysteresis + _TD_BEYOND) / d.r
+            return (d.c[0] + (end[0] - d.c[0]) * k, d.c[1] + (end[1] - d.c[1]) * k)
+        dx, dy = end[0] - p[0], end[1] - p[1]
+        L = math.hypot(dx, dy)
+        if L < 1e-6:  # on the portal already: go straight across the shared wall
+            wall = m._walls[(vertex, a.target)]
+            s2 = m.sectors[a.target].centre
+            if wall.axis == "h":
+                dx, dy, L = 0.0, math.copysign(1.0, s2.y - wall.at), 1.0
+            else:
+                dx, dy, L = math.copysign(1.0, s2.x - wall.at), 0.0, 1.0
+        return (end[0] + _GT_BEYOND * dx / L, end[1] + _GT_BEYOND * dy / L)
+
+    def _sectors_for(self, vertex: int, a: Action) -> list[Sector]:
+        m = self.model
+        if a.op == GT:
+            return [m.sectors[vertex], m.sectors[a.target]]
+        d = m.doors[self._doors.index(self._door)]
+        return [m.world.sector(sid) for sid in d.sectors]
+
+    def _obstacles_for(self, vertex: int, a: Action) -> _Obstacles:
+        secs = self._sectors_for(vertex, a)
+        x0 = min(s.xmin for s in secs) - 1.0
+        y0 = min(s.ymin for s in secs) - 1.0
+        x1 = max(s.xmax for s in secs) + 1.0
+        y1 = max(s.ymax for s in secs) + 1.0
+        w = self.walls
+        lo, hi = w.min(axis=1), w.max(axis=1)
+        near = (hi[:, 0] >= x0) & (lo[:, 0] <= x1) & (hi[:, 1] >= y0) & (lo[:, 1] <= y1)
+        wa, wb = w[near, 0, :], w[near, 1, :]
+        discs = np.array([d.c for d in self._doors if d is not self._door
+                          and x0 <= d.c[0] <= x1 and y0 <= d.c[1] <= y1], dtype=np.float64)
+        discs = discs.reshape(-1, 2)
+        rd = np.array([d.r for d in self._doors if d is not self._door
+                       and x0 <= d.c[0] <= x1 and y0 <= d.c[1] <= y1], dtype=np.float64)
+        clear = np.concatenate([np.full(wa.shape[0], self.radius + _WALL_MARGIN), rd + _DISC_MARGIN])
+        return _Obstacles(np.concatenate([wa, discs]), np.concatenate([wb, discs]), clear)
+
+    def _candidates_for(self, vertex: int, a: Action) -> np.ndarray:
+        secs = self._sectors_for(vertex, a)
+        if a.op == FD:
+            secs = [self.model.sectors[vertex]]
+        pts = [_lattice([(s.xmin, s.ymin, s.xmax, s.ymax) for s in secs], self.radius)]
+        d = self._door
+        if d is not None:  # the door's centre line, both sides
+            nx, ny = -d.along[1], d.along[0]
+            s = np.arange(-1.2, 1.2001, 0.05)
+            pts.append(np.stack([d.c[0] + s * nx, d.c[1] + s * ny], axis=1))
+        return np.concatenate(pts)
+
+    def _plan(self, p) -> None:
+        self._leg_start = (float(p[0]), float(p[1]))
+        self._path = plan_path(p, self._goal, self._obstacles, self._candidates)
+        self._leg = 0
+        self._best = self._remaining(*p)
+
+    @staticmethod
+    def _door_geom(m: Model, j: int) -> _Door:
+        d = m.doors[j]
+        wall = shared_wall(m.world.sector(d.sectors[0]), m.world.sector(d.sectors[1]))
+        along = (1.0, 0.0) if wall.axis == "h" else (0.0, 1.0)
+        return _Door(d.id, (d.cx, d.cy), along, d.radius)
+
+    # ---- per tick ---------------------------------------------------------------
+
+    def _rim(self, ranges: Sequence[float]) -> tuple[float, ...]:
+        off = self.radius if self.range_origin == "centre" else 0.0
+        return tuple(max(0.0, float(r) - off) for r in ranges)
+
+    def _unexpected(self, x, y, th, rim) -> tuple[float, ...]:
+        """The rim ranges the map does not explain (a reading short of the known walls)."""
+        expect = _raycast(x, y, th, self.walls, self.sensor_range + self.radius) - self.radius
+        cap = self.sensor_range - 1e-6
+        return tuple(r if (r < cap and r < e - _UNEXPECTED) else math.inf
+                     for r, e in zip(rim, expect.tolist()))
+
+    def _closed_door(self, x, y, th, rim, unexpected, prof: Profile) -> str:
+        d = self._door
+        if not prof.detect_closed or d is None:
+            return ""
+        if math.hypot(x - d.c[0], y - d.c[1]) > _CLOSED_REACH:
+            self._closed_count = 0
+            return ""
+        seen = False
+        for k in (0, 1, 7):
+            if not math.isfinite(unexpected[k]):
+                continue
+            reach = self.radius + rim[k]
+            hx = x + reach * math.cos(th + RAY_ANGLES[k]) - d.c[0]
+            hy = y + reach * math.sin(th + RAY_ANGLES[k]) - d.c[1]
+            along = hx * d.along[0] + hy * d.along[1]
+            across = -hx * d.along[1] + hy * d.along[0]
+            if abs(across) <= _CLOSED_ON_GAP and abs(along) <= d.r - 0.02:
+                seen = True
+                break
+        self._closed_count = self._closed_count + 1 if seen else 0
+        return d.id if self._closed_count >= _CLOSED_TICKS else ""
+
+    def _fail(self, reason: str, door: str) -> Command:
+        self._state, self._reason, self._failed_door = FAILED, reason, door
+        return Command(0.0, 0.0, FAILED, reason, door)
+
+    def _follow_path(self, x: float, y: float) -> None:
+        """Advance past reached waypoints; plan again when far off the leg."""
+        while self._leg < len(self._path) - 1:
+            wx, wy = self._path[self._leg]
+            ax, ay = self._leg_start
+            lx, ly = wx - ax, wy - ay
+            L2 = lx * lx + ly * ly
+            past = L2 > 0 and ((x - ax) * lx + (y - ay) * ly) >= L2
+            if math.hypot(x - wx, y - wy) <= _WAYPOINT_REACHED or past:
+                self._leg_start = (wx, wy)
+                self._leg += 1
+            else:
+                break
+        if not self._escape and self._offset(x, y) > _REPLAN_OFF:
+            self._plan((x, y))
+
+    def _offset(self, x: float, y: float) -> float:
+        (ax, ay), (bx, by) = self._leg_start, self._path[self._leg]
+        lx, ly = bx - ax, by - ay
+        L = math.hypot(lx, ly)
+        if L < 1e-9:
+            return math.hypot(x - ax, y - ay)
+        return abs((x - ax) * ly - (y - ay) * lx) / L
+
+    def _remaining(self, x: float, y: float) -> float:
+        pts = self._path[self._leg:]
+        total = math.hypot(pts[0][0] - x, pts[0][1] - y)
+        for (ax, ay), (bx, by) in zip(pts, pts[1:]):
+            total += math.hypot(bx - ax, by - ay)
+        return total
+
+    def _pursuit(self, x: float, y: float, lookahead: float) -> tuple[float, float]:
+        """The point `lookahead` m ahead of the robot's projection on the current leg."""
+        (ax, ay), (bx, by) = self._leg_start, self._path[self._leg]
+        lx, ly = bx - ax, by - ay
+        L = math.hypot(lx, ly)
+        if L < 1e-9:
+            return (bx, by)
+        s = ((x - ax) * lx + (y - ay) * ly) / L
+        s = min(max(s, 0.0) + lookahead, L)
+        return (ax + lx * s / L, ay + ly * s / L)
+
+    def _near_door(self, x: float, y: float, prof: Profile) -> bool:
+        d = self._door
+        return d is not None and math.hypot(x - d.c[0], y - d.c[1]) <= prof.door_zone
+
+    def _update_escape(self, t, x, y, th, unexpected, remaining, prof: Profile) -> None:
+        """Wall following engages after `wall_follow_after` s without progress with an
+        obstacle ahead, and ends when the robot is 0.3 m nearer the goal than when it
+        started and the way to the goal is free, or after 10 s."""
+        if not self._escape:
+            ahead = min(unexpected[k] for k in (0, 1, 7))
+            if t - self._t_best >= prof.wall_follow_after and ahead < 0.5:
+                left = min(unexpected[1], unexpected[2])
+                right = min(unexpected[7], unexpected[6])
+                self._escape, self._escape_since = True, t
+                self._side = 1 if left <= right else -1
+                self._escape_from = math.hypot(self._goal[0] - x, self._goal[1] - y)
+            return
+        dist = math.hypot(self._goal[0] - x, self._goal[1] - y)
+        err = heading_error((x, y, th), self._goal)
+        k = int(round(err / (math.pi / 4))) % N_RAYS
+        free = unexpected[k] > 0.8
+        if (dist < self._escape_from - 0.3 and free) or t - self._escape_since > 10.0:
+            self._escape = False
+            self._plan((x, y))
