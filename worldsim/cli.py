@@ -36,6 +36,8 @@ def configure(p: argparse.ArgumentParser) -> None:
                        help="paced: X times real time, no waiting for commands; 0 = unpaced")
     p.add_argument("--grace-ms", type=float, default=200.0,
                    help="lockstep: wall-clock wait for late agents before a tick advances")
+    p.add_argument("--idle-rtf", type=float, default=1.0, metavar="X",
+                   help="lockstep with no live agent: run at X times real time (0: unpaced)")
     p.add_argument("--cmd-timeout", type=float, default=0.5, metavar="S",
                    help="simulated seconds without commands after which a robot brakes")
     p.add_argument("--door", action="append", type=parse_door, default=[], metavar="DOOR=STATE",
@@ -65,8 +67,8 @@ def run(args: argparse.Namespace) -> int:
                              + ", ".join(sorted(known)))
     if args.robots is not None and args.robots < 0:
         raise UsageError("--robots must be >= 0")
-    if args.rtf is not None and args.rtf < 0:
-        raise UsageError("--rtf must be >= 0")
+    if (args.rtf is not None and args.rtf < 0) or args.idle_rtf < 0:
+        raise UsageError("--rtf and --idle-rtf must be >= 0")
     if args.tick_hz <= 0 or args.physics_hz <= 0 or args.physics_hz % args.tick_hz:
         raise UsageError("--physics-hz must be a positive multiple of --tick-hz")
     lockstep = args.rtf is None
@@ -75,5 +77,5 @@ def run(args: argparse.Namespace) -> int:
                        cmd_timeout=args.cmd_timeout, sensor_range=args.sensor_range,
                        noise=args.noise, lockstep=lockstep)
     cfg = SimConfig(engine=eng, zenoh=zenoh_args(args), rtf=args.rtf or 0.0,
-                    grace_ms=args.grace_ms, duration=args.duration)
+                    grace_ms=args.grace_ms, idle_rtf=args.idle_rtf, duration=args.duration)
     return run_sim(world, cfg, stop)

@@ -9,7 +9,8 @@ answers `keys.world_state` with msgpack of `Engine.state` plus process facts.
 
 Time: lockstep (default) simulates tick T+1 once every robot with a live agent has
 sent its Cmd for tick T, or `grace_ms` of wall time after tick T was published;
-robots without a live agent are not waited for. Paced (`rtf` > 0) simulates at rtf
+robots without a live agent are not waited for, and while no agent is live at all
+the clock is paced at `idle_rtf` times real time (0: as fast as it can). Paced (`rtf` > 0) simulates at rtf
 times real time; `rtf` = 0 runs as fast as it can. Both modes stop when the stop
 event is set, and close every Zenoh entity and the session.
 
@@ -47,6 +48,7 @@ class SimConfig:
     zenoh: ZenohArgs = ZenohArgs()
     rtf: float = 0.0  # paced mode only (engine.lockstep False): 0 = unpaced
     grace_ms: float = 200.0
+    idle_rtf: float = 1.0  # lockstep with no live agent: pace at this factor (0 = unpaced)
     duration: float = 0.0  # simulated seconds, 0 = run until stopped
     extra_state: dict = field(default_factory=dict)
 
@@ -95,7 +97,10 @@ class _Process:
             if s.kind == zenoh.SampleKind.PUT:
                 if rid not in self.live:
                     self.live.add(rid)
-                    self.publish_robot(rid)  # a joining agent gets the current tick at once
+                    # a joining agent gets the doors and its robot's current tick at once
+                    for d in eng.world.doors:
+                        self.publish_door(d.id)
+                    self.publish_robot(rid)
             else:
                 self.live.discard(rid)
         while (s := self.controls.try_recv()) is not None:
@@ -182,7 +187,8 @@ class _Process:
                 was_paused = False
                 anchor_wall, anchor_tick = now, eng.tick
                 published = now
-            if lockstep:
+            rtf = cfg.rtf
+            if lockstep and self.live:
                 missing = eng.waiting_for(self.live)
                 if missing:
                     if now - published < grace:
@@ -190,11 +196,17 @@ class _Process:
                         continue
                     for r in missing:
                         self.late[r] = self.late.get(r, 0) + 1
-            elif cfg.rtf > 0:
-                due = anchor_wall + (eng.tick + 1 - anchor_tick) * eng.tick_dt / cfg.rtf
+                anchor_wall, anchor_tick = now, eng.tick + 1
+                rtf = 0.0
+            elif lockstep:
+                rtf = cfg.idle_rtf
+            if rtf > 0:
+                due = anchor_wall + (eng.tick + 1 - anchor_tick) * eng.tick_dt / rtf
                 if now < due:
                     stop.wait(min(due - now, 0.005))
                     continue
+                if now - due > 1.0:  # fell behind (or just became idle): do not race to catch up
+                    anchor_wall, anchor_tick = now, eng.tick + 1
             eng.advance()
             self.publish_tick()
             published = time.monotonic()

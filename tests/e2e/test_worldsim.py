@@ -343,3 +343,18 @@ def test_poses_carry_vertex_and_velocity_and_scans_the_agents_stage():
         assert p is not None and p.vertex == "r2" and p.vel == pytest.approx(0.3, abs=0.02)
         poses.undeclare()
         a.close()
+
+
+def test_pause_holds_the_clock_and_resume_restarts_it():
+    with worldsim("--idle-rtf", "0") as sim:
+        sim.control("pause")
+        deadline = time.monotonic() + 5
+        while not sim.state()["paused"] and time.monotonic() < deadline:
+            time.sleep(0.02)
+        a = sim.state()["tick"]
+        time.sleep(0.3)
+        assert sim.state()["tick"] == a
+        sim.control("resume")
+        time.sleep(0.3)
+        st = sim.state()
+        assert not st["paused"] and st["tick"] > a
