@@ -7,7 +7,7 @@ import math
 import pytest
 
 from shared.messages import Cmd
-from shared.worldfile import load_world
+from shared.worldfile import bundled_worlds, load_world
 from worldsim.engine import Engine, EngineConfig
 from worldsim.physics import Limits, PhysicsWorld, _seg_rect_dist, draw_doors
 
@@ -236,3 +236,23 @@ def test_engine_brakes_a_robot_whose_commands_stop(office):
     x = e.physics.pose(3)[0]
     e.advance()
     assert e.physics.pose(3)[0] == pytest.approx(x, abs=1e-9)
+
+
+@pytest.mark.parametrize("name", bundled_worlds())
+def test_every_bundled_world_builds_with_free_starts_and_clear_drives(name):
+    world = load_world(name)
+    e = Engine(world, EngineConfig(seed=7))
+    assert e.robot_ids == tuple(r.id for r in world.robots)
+    assert all(e.vertex_id(r) == rs.sector for r, rs in zip(e.robot_ids, world.robots))
+    clear = world.params.robot_diameter + 0.1
+    for s in world.sectors:
+        segs, _ = e.physics._keep_clear(s)
+        for b in (b for b in e.physics.boxes if b.sector == s.id):
+            assert all(_seg_rect_dist(p, q, b[1:]) >= clear - 1e-9 for p, q in segs)
+    again = Engine(world, EngineConfig(seed=7))
+    for eng in (e, again):
+        for k in range(40):
+            for r in eng.robot_ids:
+                eng.accept(r, cmd(r, eng.tick, vel=0.5, omega=math.sin(k / 5 + r)))
+            eng.advance()
+    assert [e.physics.pose(r) for r in e.robot_ids] == [again.physics.pose(r) for r in e.robot_ids]
