@@ -24,7 +24,7 @@ __all__ = [
     "ROOT", "ID_RE", "check_id", "team_root", "team_all", "stage", "end", "status", "event",
     "agent_state", "state", "world_state", "pose", "scan", "cmd", "door", "control",
     "alive", "all_status", "all_events", "all_poses", "all_scans", "all_cmds", "all_doors",
-    "all_control", "all_alive", "parse_robot", "parse_door", "parse_alive",
+    "all_control", "all_alive", "all_agent_states", "parse_robot", "parse_door", "parse_alive",
 ]
 
 ROOT = "nashteam"
@@ -106,6 +106,10 @@ def all_status(team: str) -> str:
 
 def all_events(team: str) -> str:
     return f"{team_root(team)}/agent/*/event"
+
+
+def all_agent_states(team: str) -> str:
+    return f"{team_root(team)}/agent/*/state"
 
 
 def all_poses(team: str) -> str:
