@@ -44,7 +44,7 @@ def generate(rooms: int, seed: int, robots: int = 3, *, columns: int | None = No
     robots: number of robots (ids 1..robots). They start at the centres of distinct
         sectors (rooms and corridor parts in random order; once every sector holds one,
         further robots share sectors on a grid of robot-sized cells), or all in one room
-        when `same_sector`.
+        when `same_sector` (robots beyond its capacity fill the nearest sectors).
     columns: room columns per corridor side; by default at most 12, so large offices get
         several parallel corridors joined by the spines.
     second_door: probability that a room has a door to its east neighbour in its row.
@@ -136,7 +136,7 @@ def generate(rooms: int, seed: int, robots: int = 3, *, columns: int | None = No
                     door(left, right, Point(left.xmax, round(y, 6)))
     links += [(p.id, q.id) for p, q in zip(spine_w, spine_w[1:])]
     links += [(p.id, q.id) for p, q in zip(spine_e, spine_e[1:])]
-    starts = _place(rng, sectors, doors, robots, same_sector, robot_diameter)
+    starts = _place(rng, sectors, doors, links, robots, same_sector, robot_diameter)
     params = Params(a=a, reward=reward, robot_diameter=robot_diameter, portal_clearance=0.5)
     return World(name=name or f"office-{rooms}r-s{seed}", width=width, height=height,
                  sectors=tuple(sectors), doors=tuple(doors), links=tuple(links),
@@ -145,28 +145,41 @@ def generate(rooms: int, seed: int, robots: int = 3, *, columns: int | None = No
                              f"{cols} parts, seed {seed}")
 
 
-def _place(rng: random.Random, sectors: list[Sector], doors: list[Door], n: int, same: bool,
-           diameter: float) -> list[RobotStart]:
+def _place(rng: random.Random, sectors: list[Sector], doors: list[Door],
+           links: list[tuple[str, str]], n: int, same: bool, diameter: float) -> list[RobotStart]:
     if n == 0:
         return []
     if same:
-        order = [rng.choice([s for s in sectors if s.kind == "room"])]
-    else:
-        order = list(sectors)
-        rng.shuffle(order)
+        # fill one room, then the sectors nearest to it (breadth first over doors and links)
+        first = rng.choice([s for s in sectors if s.kind == "room"])
+        nbr: dict[str, list[str]] = {s.id: [] for s in sectors}
+        for x, y in [d.sectors for d in doors] + list(links):
+            nbr[x].append(y)
+            nbr[y].append(x)
+        by_id = {s.id: s for s in sectors}
+        order, seen = [first], {first.id}
+        for s in order:
+            for t in sorted(set(nbr[s.id]) - seen, key=[x.id for x in sectors].index):
+                seen.add(t)
+                order.append(by_id[t])
+        order += [s for s in sectors if s.id not in seen]
+        slots = [(s, p) for s in order for p in _slots(s, doors, diameter)]
+        if n > len(slots):
+            raise ValueError(f"{n} robots do not fit in the office")
+        return [RobotStart(i + 1, s.id, p) for i, (s, p) in enumerate(slots[:n])]
+    order = list(sectors)
+    rng.shuffle(order)
     used: dict[str, list[Point]] = {}
     out = []
     for i in range(n):
         k = i % len(order)
         s = order[k]
-        slots = used.get(s.id)
-        if slots is None:
-            slots = used[s.id] = _slots(s, doors, diameter)
-        if not slots:  # the sector is full: use the next one with room to spare
+        if s.id not in used:
+            used[s.id] = _slots(s, doors, diameter)
+        if not used[s.id]:  # the sector is full: use the next one with room to spare
             s = next(t for t in order[k + 1:] + order[:k]
                      if used.setdefault(t.id, _slots(t, doors, diameter)))
-            slots = used[s.id]
-        out.append(RobotStart(i + 1, s.id, slots.pop(0)))
+        out.append(RobotStart(i + 1, s.id, used[s.id].pop(0)))
     return out
 
 
