@@ -124,7 +124,7 @@ class Situation:
 _TURN_IN = 0.6  # rad: heading error that starts a turn in place
 _TURN_OUT = 0.12  # rad: heading error that ends it
 _K_HEADING = 3.0
-_SLOW_RADIUS = 0.3  # m: slow down this close to the final point
+_SLOW_RADIUS = 0.15  # m: slow down this close to the final point
 
 
 def heading_error(pose: tuple[float, float, float], point: tuple[float, float]) -> float:
@@ -149,7 +149,7 @@ def _seek(s: Situation, point: tuple[float, float], speed: float, by: str) -> Vo
         return Vote(0.0, _omega(err, wlim, s.max_alpha), by)
     dist = math.hypot(s.final[0] - s.pose[0], s.final[1] - s.pose[1])
     v = speed * max(0.0, math.cos(err))
-    v = min(v, max(0.05, speed * dist / _SLOW_RADIUS))
+    v = min(v, max(0.08, speed * dist / _SLOW_RADIUS))
     return Vote(v, _omega(err, wlim, s.max_alpha), by)
 
 
@@ -176,47 +176,66 @@ def collision_stop(s: Situation, p: Profile, below: Vote | None) -> Vote | None:
 
 
 def wall_follow(s: Situation, p: Profile) -> Vote | None:
-    """Wall following, to escape a local minimum: keep the obstacle at 0.25 m on `side`."""
+    """Wall following, to escape a local minimum: keep whatever is on `side` (known wall or
+    not) at 0.25 m from the rim, turning in place away from it when the front closes."""
     if not s.escape:
         return None
     side = s.side
     lat, diag = (2, 1) if side > 0 else (6, 7)
-    r = s.unexpected
+    r = s.ranges
     speed = 0.6 * p.speed * s.max_speed
     if r[0] < 0.3 or r[diag] < 0.22:
         return Vote(0.0, -side * 0.6 * s.max_omega, WALL_FOLLOW)
     d = min(r[lat], r[diag] * math.cos(math.pi / 4))
-    if not math.isfinite(d) or d > 0.8:
+    if d > 0.8:  # lost it: curve back toward it
         return Vote(0.5 * speed, side * 0.5 * s.max_omega, WALL_FOLLOW)
     w = max(-0.6, min(0.6, 2.5 * (d - 0.25))) * side * s.max_omega
     return Vote(speed, w, WALL_FOLLOW)
 
 
+_GUARD = 0.2  # m: known walls this near push too while avoiding
+
+
 def avoid(s: Situation, p: Profile) -> Vote | None:
-    """Obstacle avoidance: veer away from unknown obstacles in the direction of travel."""
+    """Obstacle avoidance: veer away from unknown obstacles in the direction of travel.
+
+    It engages on unexpected readings only (the planned legs already keep clear of the
+    known walls); once engaged, known walls nearer than 0.2 m push as well, and an
+    obstacle dead ahead is passed on the freer side (the goal's side when about equal).
+    """
     err = heading_error(s.pose, s.target)
-    r = s.unexpected
+    u = s.unexpected
     close = [k for k in range(N_RAYS)
-             if r[k] < p.avoid_range and abs(wrap(RAY_ANGLES[k] - err)) <= 3 * math.pi / 8
+             if u[k] < p.avoid_range and abs(wrap(RAY_ANGLES[k] - err)) <= 3 * math.pi / 8
              and abs(wrap(RAY_ANGLES[k])) <= math.pi / 2]
     if not close:
         return None
+    r = s.ranges
     push = 0.0
-    for k in close:
+    for k in (0, 1, 2, 6, 7):
+        near = u[k] if u[k] < p.avoid_range else (r[k] if r[k] < _GUARD else math.inf)
+        if not math.isfinite(near):
+            continue
+        reach = p.avoid_range if u[k] < p.avoid_range else _GUARD
+        w = (reach - near) / reach
         a = wrap(RAY_ANGLES[k])
-        w = (p.avoid_range - r[k]) / p.avoid_range
         if k == 0:
-            left = min(r[1], r[2])
-            right = min(r[7], r[6])
-            sign = -1.0 if left < right else (1.0 if right < left else (1.0 if err >= 0 else -1.0))
+            left, right = min(r[1], r[2]), min(r[7], r[6])
+            if abs(left - right) < 0.2:
+                sign = 1.0 if err >= 0 else -1.0
+            else:
+                sign = 1.0 if left > right else -1.0
             push += sign * w
         else:
-            push += -math.copysign(w, a) * math.cos(a)
-    front = min(r[0], r[1] / math.cos(math.pi / 4), r[7] / math.cos(math.pi / 4))
+            push += -math.copysign(w, a) * math.cos(a) * (1.0 if k in (1, 7) else 0.5)
+    diag = math.cos(math.pi / 4)
+    front = min(u[0], u[1] / diag, u[7] / diag, r[0] / 0.5 if r[0] < _GUARD else math.inf)
     span = max(p.avoid_range - p.stop_range, 1e-6)
     v = p.speed * s.max_speed * max(0.0, min(1.0, (front - p.stop_range) / span))
-    v = max(v, 0.1 * s.max_speed) if front > p.stop_range else 0.0
+    v = max(v, 0.1 * s.max_speed) if front > 2 * p.stop_range else 0.0
     w = max(-1.0, min(1.0, 1.5 * push)) * s.max_omega
+    if w == 0.0 and v == 0.0:
+        w = 0.5 * s.max_omega
     return Vote(v, w, AVOID)
 
 

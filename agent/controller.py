@@ -276,7 +276,16 @@ class Controller:
         """Start executing `action` from `vertex`; the same action while running carries on."""
         if action == self._action and vertex == self._vertex and self._state == RUNNING:
             return
+        if not action.is_wait and action not in self.model.actions(vertex):
+            raise ValueError(f"{action} is not admissible in vertex {self.model.ids[vertex]}")
         self._reset(vertex, action, pose, t)
+
+    def expected_ranges(self, pose: tuple[float, float, float]) -> tuple[float, ...]:
+        """The 8 readings (in this controller's range origin) the known walls alone give."""
+        x, y, th = (float(pose[0]), float(pose[1]), float(pose[2]))
+        rim = _raycast(x, y, th, self.walls, self.sensor_range + self.radius) - self.radius
+        off = self.radius if self.range_origin == "centre" else 0.0
+        return tuple(min(float(r), self.sensor_range) + off for r in rim)
 
     def step(self, t: float, pose: tuple[float, float, float], ranges: Sequence[float],
              vertex: int | None) -> Command:
@@ -304,7 +313,7 @@ class Controller:
             self._best, self._t_best = remaining, t
         elif t - self._t_best > self.progress_timeout:
             return self._fail("timeout", "")
-        self._update_escape(t, x, y, th, unexpected, remaining, prof)
+        self._update_escape(t, x, y, th, rim, remaining, prof)
         target = self._pursuit(x, y, _LOOKAHEAD)
         err = heading_error((x, y, th), target)
         self._turning = turning_phase(self._turning, err)
@@ -509,15 +518,15 @@ class Controller:
         d = self._door
         return d is not None and math.hypot(x - d.c[0], y - d.c[1]) <= prof.door_zone
 
-    def _update_escape(self, t, x, y, th, unexpected, remaining, prof: Profile) -> None:
+    def _update_escape(self, t, x, y, th, rim, remaining, prof: Profile) -> None:
         """Wall following engages after `wall_follow_after` s without progress with an
         obstacle ahead, and ends when the robot is 0.3 m nearer the goal than when it
         started and the way to the goal is free, or after 10 s."""
         if not self._escape:
-            ahead = min(unexpected[k] for k in (0, 1, 7))
+            ahead = min(rim[k] for k in (0, 1, 7))
             if t - self._t_best >= prof.wall_follow_after and ahead < 0.5:
-                left = min(unexpected[1], unexpected[2])
-                right = min(unexpected[7], unexpected[6])
+                left = min(rim[1], rim[2])
+                right = min(rim[7], rim[6])
                 self._escape, self._escape_since = True, t
                 self._side = 1 if left <= right else -1
                 self._escape_from = math.hypot(self._goal[0] - x, self._goal[1] - y)
@@ -525,7 +534,7 @@ class Controller:
         dist = math.hypot(self._goal[0] - x, self._goal[1] - y)
         err = heading_error((x, y, th), self._goal)
         k = int(round(err / (math.pi / 4))) % N_RAYS
-        free = unexpected[k] > 0.8
+        free = rim[k] > 0.8
         if (dist < self._escape_from - 0.3 and free) or t - self._escape_since > 10.0:
             self._escape = False
             self._plan((x, y))
