@@ -83,7 +83,8 @@ def run(args: argparse.Namespace) -> int:
                     rec.write(json.dumps({"robot": st.robot, "epoch": st.epoch, "stage": st.stage,
                                           "vertex": st.vertex, "action": st.action,
                                           "input": st.input_digest, "solution": st.solution_digest,
-                                          "mode": st.mode}) + "\n")
+                                          "mode": st.mode, "distance": st.distance,
+                                          "energy": st.energy, "plan_ms": st.plan_ms}) + "\n")
 
             obs.declare_subscriber(keys.all_status(args.team), record)
             for i, rid in enumerate(robots):
@@ -93,22 +94,27 @@ def run(args: argparse.Namespace) -> int:
             for rid in robots:
                 sup.get(f"agent-{rid}").wait_ready(30)
             deadline = t0 + args.timeout
+            ended = lambda: any(x.startswith("END") for x in co.lines)  # noqa: E731
             while co.alive() and time.monotonic() < deadline:
-                dead = [c.name for c in sup.children if not c.alive() and c is not co]
+                # agents leave on their own once the run has ended; before that, any exit is news
+                dead = [c.name for c in sup.children if c is not co and not c.alive()
+                        and (c.proc.returncode != 0 or not ended())]
                 if dead:
                     print(f"error: {', '.join(dead)} exited unexpectedly; see {run_dir / 'logs'}",
                           file=sys.stderr)
                     break
                 time.sleep(0.05)
-            if co.alive():
-                print(f"error: the run did not end within {args.timeout:.0f} s", file=sys.stderr)
+            else:
+                if co.alive():
+                    print(f"error: the run did not end within {args.timeout:.0f} s",
+                          file=sys.stderr)
             time.sleep(0.2)  # last statuses (agents report their end) reach the recorder
         codes = sup.stop_all()
     wall = time.monotonic() - t0
     summary = _read_json(run_dir / "summary.json")
     seqs = sequences(run_dir / "statuses.jsonl", robots)
     print(operator_table(seqs, robots))
-    print(_summary_text(summary, wall, codes))
+    print(_summary_text(summary, wall, codes, odometry(run_dir / "statuses.jsonl")))
     (run_dir / "operators.json").write_text(json.dumps({str(r): seqs[r] for r in robots}, indent=1))
     return {"complete": 0, "unreachable": 3}.get(summary.get("status"), 1)
 
@@ -141,12 +147,21 @@ def operator_table(seqs: dict[int, list[str]], robots: list[int]) -> str:
     return "\n".join([fmt.format(*head)] + [fmt.format(*r) for r in rows])
 
 
-def _summary_text(s: dict, wall: float, codes: dict[str, int]) -> str:
+def odometry(statuses: Path) -> dict[int, dict]:
+    """Each robot's last reported distance and energy (running totals)."""
+    out: dict[int, dict] = {}
+    for line in statuses.read_text(encoding="utf-8").splitlines():
+        d = json.loads(line)
+        out[d["robot"]] = {"distance": d.get("distance", 0.0), "energy": d.get("energy", 0.0)}
+    return out
+
+
+def _summary_text(s: dict, wall: float, codes: dict[str, int], odo: dict[int, dict]) -> str:
     lines = [f"status: {s.get('status', 'unknown')}"
              + (f" (unreachable: {', '.join(s['unreachable'])})" if s.get("unreachable") else ""),
              f"stages: {s.get('stages', '?')}, simulated time {s.get('sim_time', 0.0):.1f} s, "
              f"wall time {wall:.1f} s"]
-    for r, d in sorted((s.get("robots") or {}).items(), key=lambda kv: int(kv[0])):
+    for r, d in sorted(odo.items()):
         lines.append(f"robot {r}: distance {d.get('distance', 0.0):.2f} m, "
                      f"energy {d.get('energy', 0.0):.2f}")
     if s.get("disagreements"):
