@@ -163,13 +163,14 @@ def stop(s: Situation, p: Profile) -> Vote | None:
 def collision_stop(s: Situation, p: Profile, below: Vote | None) -> Vote | None:
     """Collision stop: something (known or not) touches the front; no forward motion.
 
-    It vetoes the forward part of the winning lower behaviour's vote and keeps its
-    rotation (a disc robot may always turn in place); very close it backs off a little.
+    It wins whenever the front is that close: no forward motion, the rotation of the
+    winning lower behaviour is kept (a disc robot may always turn in place), and very
+    close it backs off a little.
     """
     front = s.ranges[0]
     diag = min(s.ranges[1], s.ranges[7])
     blocked = front < p.stop_range or diag < 0.6 * p.stop_range
-    if not blocked or (below is not None and below.vel <= 0.0):
+    if not blocked:
         return None
     back = -0.05 * s.max_speed if front < 0.3 * p.stop_range else 0.0
     return Vote(back, below.omega if below is not None else 0.0, COLLISION_STOP)

@@ -38,10 +38,13 @@ class Leg:
     duration: float
 
 
-def drive(start, theta, ops, doors=None, t_op=40.0):
-    """Drive one robot through `ops` (built from the vertex it is in); stop between them."""
+def drive(start, theta, ops, doors=None, t_op=40.0, parked=()):
+    """Drive one robot through `ops` (built from the vertex it is in); stop between them.
+    `parked` robots stand still where they are put (obstacles the map does not know)."""
     ph = PhysicsWorld(WORLD, seed=0, doors=doors)
     ph.add_robot(1, start[0], start[1], theta)
+    for k, (px, py) in enumerate(parked):
+        ph.add_robot(10 + k, px, py, 0.0)
     ctl = Controller(MODEL)
     substeps = round(CONTROL_DT / ph.dt)
     v = MODEL.localise(start)
@@ -173,6 +176,19 @@ def test_find_closed_door_fails_before_reaching_it():
 def test_open_door_is_passed():
     legs, vertices = drive((9.5, 2.4), math.pi / 2, [td("s6")], doors={"d3-6": True})
     assert legs[0].state == "done" and vertices == ["d3-6", "s6"]
+
+
+@pytest.mark.parametrize("start,theta,op,parked,target", [
+    ((5.5, 1.0), 0.0, gt("s5"), [(7.5, 1.1)], "s5"),  # a robot parked on the corridor line
+    ((5.5, 1.0), 0.0, gt("s5"), [(7.5, 0.5), (7.5, 1.1)], "s5"),  # two: one narrow way round
+    ((9.25, 8.25), 0.0, fd("d3-4"), [(9.2, 7.6)], "d3-4"),  # one in front of the door
+    ((12.75, 9.0), 0.0, fd("d9-10"), [(12.0, 8.55)], "d9-10"),  # local minimum: wall follow
+])
+def test_unknown_obstacles_are_driven_round(start, theta, op, parked, target):
+    legs, vertices = drive(start, theta, [op], parked=parked)
+    assert legs[0].state == "done", (legs[0].state, legs[0].reason)
+    assert vertices[-1] == target and len(vertices) == 2
+    assert legs[0].duration < 20.0
 
 
 TABLE1 = {
