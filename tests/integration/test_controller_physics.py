@@ -199,8 +199,8 @@ TABLE1 = {
 }
 
 
-def _team(theta=0.0):
-    ph = PhysicsWorld(WORLD, seed=0)
+def _team(theta=0.0, seed=0, noise=0.0):
+    ph = PhysicsWorld(WORLD, seed=seed, noise=noise)
     for r in WORLD.robots:
         ph.add_robot(r.id, r.position.x, r.position.y, theta)
     return run_team(WORLD, ph, [r.id for r in WORLD.robots], t_max=120.0)
@@ -224,3 +224,10 @@ def test_team_run_reproduces_table1_columns():
 def test_team_run_is_deterministic():
     a, b = _team(), _team()
     assert a.stages == b.stages and a.trace == b.trace
+
+
+@pytest.mark.parametrize("theta,seed,noise", [(math.pi, 1, 0.0), (math.pi / 2, 2, 0.02),
+                                              (-math.pi / 2, 3, 0.02)])
+def test_table1_holds_for_other_headings_furniture_and_range_noise(theta, seed, noise):
+    run = _team(theta, seed, noise)
+    assert run.status == "complete" and run.sequences() == TABLE1 and run.failures == []
