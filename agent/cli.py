@@ -21,7 +21,7 @@ def configure(p: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from agent.node import AgentConfig, run_agent
-    from shared.cli import UsageError
+    from shared.errors import UsageError
     from shared.runtime import stop_event
     from shared.worldfile import load_world
 

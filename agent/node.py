@@ -9,7 +9,6 @@ stage. See docs/protocol.md.
 from __future__ import annotations
 
 import math
-import queue
 import threading
 import time
 from dataclasses import dataclass, field
@@ -24,7 +23,7 @@ from shared.messages import (Cmd, DecodeError, DropCounter, End, Event, Scan, St
 from shared.planner import DONE, UNREACHABLE, Planner, PlanError
 from shared.quant import qpos
 from shared.stage import StageInput
-from shared.transport import ZenohArgs, open_session
+from shared.transport import Inbox, ZenohArgs, open_session
 from shared.world import Point, World
 
 __all__ = ["AgentConfig", "Agent", "run_agent"]
@@ -268,17 +267,13 @@ class Agent:
 
 def run_agent(cfg: AgentConfig, world: World, stop: threading.Event) -> int:
     """Run until `stop` is set or the coordinator ends the run; return the exit status."""
-    inbox: "queue.Queue[tuple[str, str, bytes]]" = queue.Queue()
-
-    def enqueue(kind: str):
-        return lambda s: inbox.put((kind, str(s.key_expr), s.payload.to_bytes()))
-
+    inbox = Inbox()
     with open_session(cfg.zenoh) as session:
         agent = Agent(cfg, world, session)
         team, rid = cfg.zenoh.team, cfg.robot
-        session.declare_subscriber(keys.scan(team, rid), enqueue(_SCAN))
-        session.declare_subscriber(keys.stage(team), enqueue(_STAGE))
-        session.declare_subscriber(keys.end(team), enqueue(_END))
+        session.declare_subscriber(keys.scan(team, rid), inbox.sink(_SCAN))
+        session.declare_subscriber(keys.stage(team), inbox.sink(_STAGE))
+        session.declare_subscriber(keys.end(team), inbox.sink(_END))
         session.declare_queryable(keys.agent_state(team, rid),
                                   lambda q: q.reply(keys.agent_state(team, rid), agent.snapshot()))
         agent.publish_status()
@@ -290,27 +285,26 @@ def run_agent(cfg: AgentConfig, world: World, stop: threading.Event) -> int:
         since = 0.0
         try:
             while not stop.is_set() and not agent.ended:
-                try:
-                    kind, key, payload = inbox.get(timeout=0.05)
-                except queue.Empty:
-                    kind = None
-                if kind == _STAGE:
-                    agent.handle_stage(payload)
-                elif kind == _END:
-                    agent.handle_end(payload)
-                elif kind == _SCAN:
-                    try:
-                        scan = decode(payload, Scan)
-                        if scan.robot != rid or scan.sender != "worldsim":
-                            raise DecodeError("scan for another robot")
-                    except DecodeError:
-                        agent.drops.drop("scan")
-                        continue
-                    if waiting is None:
-                        since = time.monotonic()
-                    elif withheld:  # the world moved on without us (grace): answer the new tick
-                        withheld = False
-                    waiting = scan  # a newer tick supersedes one left unanswered
+                inbox.wait(0.05)
+                for kind, sample in inbox.drain():
+                    payload = sample.payload.to_bytes()
+                    if kind == _STAGE:
+                        agent.handle_stage(payload)
+                    elif kind == _END:
+                        agent.handle_end(payload)
+                    else:
+                        try:
+                            scan = decode(payload, Scan)
+                            if scan.robot != rid or scan.sender != "worldsim":
+                                raise DecodeError("scan for another robot")
+                        except DecodeError:
+                            agent.drops.drop("scan")
+                            continue
+                        if waiting is None:
+                            since = time.monotonic()
+                        elif withheld:  # the world moved on without us (grace): answer anew
+                            withheld = False
+                        waiting = scan  # a newer tick supersedes one left unanswered
                 if waiting is not None:
                     if agent.must_wait(waiting) and time.monotonic() - since < cfg.stage_wait:
                         continue

@@ -45,7 +45,7 @@ def configure(p: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from coordinator.node import CoordinatorConfig
     from coordinator.node import run as run_node
-    from shared.cli import UsageError
+    from shared.errors import UsageError
     from shared.runtime import stop_event
     from shared.worldfile import load_world
 

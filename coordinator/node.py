@@ -26,7 +26,7 @@ from coordinator.state import SENDER, CoordinatorState, NewStage, Report, RunEnd
 from shared import keys
 from shared.messages import DecodeError, DropCounter, Event, Pose, Stage, Status, decode, encode
 from shared.runtime import announce_ready
-from shared.transport import ZenohArgs, open_session
+from shared.transport import Inbox, ZenohArgs, open_session
 from shared.world import World
 
 __all__ = ["CoordinatorConfig", "Coordinator", "run"]
@@ -96,7 +96,9 @@ class Coordinator:
                 alive = s.liveliness().declare_subscriber(keys.all_alive(t), FifoChannel(1024),
                                                           history=True)
                 poses = s.declare_subscriber(keys.all_poses(t), RingChannel(4096))
-                events = s.declare_subscriber(keys.all_events(t), FifoChannel(1024))
+                # events decide the next stage: they wake the loop at once
+                events = Inbox()
+                s.declare_subscriber(keys.all_events(t), events.sink("event"))
                 statuses = s.declare_subscriber(keys.all_status(t), RingChannel(1024))
                 queries = s.declare_queryable(keys.state(t), FifoChannel(64))
                 token = s.liveliness().declare_token(keys.alive(t, SENDER))
@@ -127,7 +129,7 @@ class Coordinator:
                 msg = self._decode(smp, Pose, "pose")
                 if msg is not None:
                     self._emit(st.on_pose(msg, now, keys.parse_robot(str(smp.key_expr))))
-            for smp in _drain(events):
+            for _, smp in events.drain():
                 busy = True
                 msg = self._decode(smp, Event, "event")
                 if msg is not None:
@@ -147,7 +149,7 @@ class Coordinator:
                 self._finish(st.ended)
                 return 0
             if not busy:
-                self.stop.wait(_IDLE_WAIT)
+                events.wait(_IDLE_WAIT)
         self._write_summary("stopped")
         self.out(f"STOP stages={st.stages_sent} visited={len(st.visited)}/{len(st.goal)}")
         return 0

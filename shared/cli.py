@@ -11,7 +11,9 @@ import argparse
 import importlib
 import sys
 
-__all__ = ["main", "SUBCOMMANDS"]
+from shared.errors import UsageError
+
+__all__ = ["main", "SUBCOMMANDS", "UsageError"]
 
 # name -> (module, one-line help)
 SUBCOMMANDS: dict[str, tuple[str, str]] = {
@@ -23,10 +25,6 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "coordinator": ("coordinator.cli", "run the thin coordinator"),
     "run": ("shared.launch", "run a whole team: worldsim, coordinator and one agent per robot"),
 }
-
-
-class UsageError(Exception):
-    """A command line or input the user can fix; printed without a traceback, exit 2."""
 
 
 class _Parser(argparse.ArgumentParser):

@@ -40,7 +40,7 @@ def configure(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from shared.cli import UsageError
+    from shared.errors import UsageError
 
     world = load_world(args.world)
     n = args.robots if args.robots is not None else len(world.robots)

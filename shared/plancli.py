@@ -34,7 +34,7 @@ def configure(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from shared.cli import UsageError
+    from shared.errors import UsageError
 
     world = load_world(args.world)
     ids = None

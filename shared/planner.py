@@ -12,6 +12,8 @@ from __future__ import annotations
 from collections import OrderedDict
 from dataclasses import dataclass
 
+import numpy as np
+
 from shared.actions import WAIT, Action
 from shared.game import StageGame
 from shared.model import INF, Model
@@ -94,8 +96,9 @@ class Planner:
         m, game, unexplored = self.game(stage)
         robots = tuple(x.robot for x in stage.members)
         verts = [m.index[x.vertex] for x in stage.members]
-        reachable = {u for u in unexplored for v in verts if m.dist[v, u] != INF}
-        if not unexplored or not reachable or game is None:
+        reachable = bool(unexplored) and bool(
+            (m.dist[np.ix_(verts, sorted(unexplored))] != INF).any())
+        if not reachable or game is None:
             status = DONE if not unexplored else UNREACHABLE
             acts = tuple(WAIT for _ in robots)
             names = tuple(m.ids[u] for u in sorted(unexplored))

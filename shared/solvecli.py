@@ -27,7 +27,7 @@ def configure(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from shared.cli import UsageError
+    from shared.errors import UsageError
 
     world = load_world(args.world)
     if args.stage_file:

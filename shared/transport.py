@@ -9,9 +9,11 @@ from __future__ import annotations
 
 import argparse
 import json
+import threading
+from collections import deque
 from dataclasses import dataclass, field
 
-__all__ = ["ZenohArgs", "add_zenoh_args", "zenoh_args", "make_config", "open_session"]
+__all__ = ["ZenohArgs", "add_zenoh_args", "zenoh_args", "make_config", "open_session", "Inbox"]
 
 DEFAULT_LEASE_MS = 2000
 
@@ -85,3 +87,30 @@ def open_session(z: ZenohArgs):
     import zenoh
 
     return zenoh.open(make_config(z))
+
+
+class Inbox:
+    """Samples handed over by Zenoh callbacks, drained by one loop that sleeps until one
+    arrives. The callbacks only append; all logic runs in the loop."""
+
+    def __init__(self) -> None:
+        self._q: deque = deque()
+        self._bell = threading.Event()
+
+    def sink(self, tag: str):
+        """A callback that files each sample under `tag`."""
+        def put(sample) -> None:
+            self._q.append((tag, sample))
+            self._bell.set()
+        return put
+
+    def wait(self, timeout: float) -> None:
+        """Return when something is waiting, or after `timeout` seconds."""
+        if not self._q:
+            self._bell.wait(timeout)
+        self._bell.clear()
+
+    def drain(self):
+        """Everything waiting now, oldest first: (tag, sample) pairs."""
+        while self._q:
+            yield self._q.popleft()

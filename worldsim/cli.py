@@ -53,7 +53,7 @@ def configure(p: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Run worldsim until SIGINT or SIGTERM; exit status 0."""
-    from shared.cli import UsageError
+    from shared.errors import UsageError
     from shared.worldfile import load_world
     from worldsim.engine import EngineConfig
     from worldsim.sim import SimConfig, run_sim

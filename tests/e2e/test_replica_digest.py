@@ -155,9 +155,6 @@ def test_a_stage_for_another_world_is_refused_by_the_console_script(tmp_path):
 
 
 @pytest.mark.timeout(60)
-@pytest.mark.xfail(strict=True, reason="core bug: under `python -m shared.cli` the dispatcher is "
-                   "__main__, so it does not catch shared.cli.UsageError raised by subcommands "
-                   "(traceback, exit 1 instead of a message and exit 2)")
 def test_a_stage_for_another_world_is_refused(tmp_path):
     res = subprocess.run([sys.executable, "-m", "shared.cli", "solve", "paper-office",
                           str(_other_world_stage(tmp_path))],
