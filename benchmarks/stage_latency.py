@@ -65,12 +65,14 @@ def plain_latency(n: int = 1000) -> list[float]:
             child.wait()
 
 
-def stage_latency(world_name: str, n_agents: int, stages: int) -> list[float]:
+def stage_latency(world_name: str, n_agents: int, stages: int) -> tuple[list[float], list[float]]:
+    """(event -> every agent's status of the new stage, event -> the stage itself), in ms."""
     world = load_world(world_name)
     robots = [r.id for r in world.robots[:n_agents]]
     ports = free_ports(2 + n_agents)
     ep = [f"tcp/127.0.0.1:{p}" for p in ports]
     lat: list[float] = []
+    co_lat: list[float] = []
     with Supervisor() as sup:
         with open_session(ZenohArgs(listen=(ep[0],))) as s:
             token = s.liveliness().declare_token(keys.alive("default", "worldsim"))
@@ -87,12 +89,16 @@ def stage_latency(world_name: str, n_agents: int, stages: int) -> list[float]:
                     got.setdefault((st.epoch, st.stage), set()).add(st.robot)
                     cond.notify_all()
 
+            stage_seen: dict[tuple[int, int], float] = {}
+
             def on_stage(sample):
+                now = time.perf_counter()
                 try:
                     m = decode(sample.payload.to_bytes(), Stage)
                 except DecodeError:
                     return
                 with cond:
+                    stage_seen.setdefault((m.epoch, m.stage), now)
                     current[0] = max(current[0], (m.epoch, m.stage))
                     cond.notify_all()
 
@@ -138,8 +144,9 @@ def stage_latency(world_name: str, n_agents: int, stages: int) -> list[float]:
                                        got.get(current[0], set()) >= set(robots), timeout=5)
                 if ok:
                     lat.append((time.perf_counter() - t0) * 1000.0)
+                    co_lat.append((stage_seen[current[0]] - t0) * 1000.0)
             token.undeclare()
-    return lat
+    return lat, co_lat
 
 
 def _generated(robots: int) -> str:
@@ -172,8 +179,10 @@ def main() -> None:
           f"{statistics.median(plain):.3f} | {pct(plain, 99):.3f} | - |")
     for n in a.agents:
         world = "paper-office" if n <= 3 else _generated(n)
-        lat = stage_latency(world, n, a.stages)
+        lat, co_lat = stage_latency(world, n, a.stages)
         label = "paper-office" if n <= 3 else "generated office, ~100 vertices"
+        print(f"| done event -> coordinator's stage received ({label}) | {n} | {len(co_lat)} | "
+              f"{statistics.median(co_lat):.3f} | {pct(co_lat, 99):.3f} | - |")
         print(f"| done event -> all agents hold the new action ({label}) | {n} | {len(lat)} | "
               f"{statistics.median(lat):.3f} | {pct(lat, 99):.3f} | p50 < 2, p99 < 10 (10 agents) |",
               flush=True)

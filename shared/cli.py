@@ -24,6 +24,13 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "agent": ("agent.cli", "run one robot: behaviour controller and planner replica"),
     "coordinator": ("coordinator.cli", "run the thin coordinator"),
     "run": ("shared.launch", "run a whole team: worldsim, coordinator and one agent per robot"),
+    "inspect": ("shared.inspectcli", "query a running team by key expression and print its state"),
+    "view": ("shared.viewcli", "draw the office and the team live from Zenoh"),
+    "record": ("shared.recordcli", "record every sample under the team's key expression"),
+    "replay": ("shared.replaycli", "publish a recording again"),
+    "report": ("shared.reportcli", "make the reports of a run from its recording"),
+    "router": ("shared.routercli", "run a Zenoh router (no zenohd needed)"),
+    "worldgen": ("shared.worldgencli", "generate a random office world file"),
 }
 
 

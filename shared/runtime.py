@@ -12,7 +12,12 @@ __all__ = ["stop_event", "announce_ready"]
 
 
 def stop_event() -> threading.Event:
-    """An Event set by SIGINT or SIGTERM; loops wait on it instead of sleeping."""
+    """An Event set by SIGINT or SIGTERM; loops wait on it instead of sleeping.
+
+    Also shortens the interpreter's thread switch interval: Zenoh hands samples over on
+    its own Python threads, and the default 5 ms GIL hand-off dominated stage latency.
+    """
+    sys.setswitchinterval(0.0005)
     ev = threading.Event()
 
     def _handler(signum, frame):
