@@ -76,6 +76,10 @@ class StageGame:
                 opts.append(Option(WAIT, 0, 0, -1))
             options.append(tuple(opts))
         self.options: tuple[tuple[Option, ...], ...] = tuple(options)
+        # the same numbers as plain tuples, for the solvers' inner loops
+        self.cost_of = tuple(tuple(o.energy + o.dist for o in row) for row in options)
+        self.wait_of = tuple(tuple(1 if o.action.is_wait else 0 for o in row) for row in options)
+        self.claim_of = tuple(tuple(o.claim for o in row) for row in options)
 
     @property
     def n(self) -> int:

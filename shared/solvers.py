@@ -26,14 +26,11 @@ class SolverError(Exception):
 
 def solve_brute(game: StageGame) -> Profile:
     """Enumerate every joint action (eq. 13) and keep the first minimum in canonical order."""
-    opts = game.options
-    costs = [[o.cost for o in row] for row in opts]
-    waits = [[1 if o.is_wait else 0 for o in row] for row in opts]
-    claims = [[o.claim for o in row] for row in opts]
+    costs, waits, claims = game.cost_of, game.wait_of, game.claim_of
     R = game.R
     best = None
     best_key = None
-    ranges = [range(len(row)) for row in opts]
+    ranges = [range(len(row)) for row in costs]
     for prof in itertools.product(*ranges):
         c = 0
         w = 0
@@ -71,9 +68,10 @@ class _Exact:
         n = game.n
         self.W = n + 1
         self.RW = game.R * self.W
-        self.K = [[o.cost * self.W + (1 if o.is_wait else 0) for o in row] for row in game.options]
-        self.claim = [[o.claim for o in row] for row in game.options]
-        self.base = [min(range(len(k)), key=lambda j, k=k: (k[j], j)) for k in self.K]
+        W = self.W
+        self.K = [[c * W + w for c, w in zip(cs, ws)] for cs, ws in zip(game.cost_of, game.wait_of)]
+        self.claim = game.claim_of
+        self.base = [k.index(min(k)) for k in self.K]  # index() finds the lowest on ties
         # lowest value a robot can reach at all, ignoring competition (for the bound)
         self.best_any = []
         self.cand: list[dict[int, int]] = []  # robot -> {sector: option index} worth competing for
@@ -92,7 +90,11 @@ class _Exact:
     def solve(self) -> Profile:
         profile = list(self.base)
         for comp in self._components():
-            if len(comp) == 1 and not self.cand[comp[0]]:
+            if len(comp) == 1:  # competes with nobody: its own best value, lowest index
+                i = comp[0]
+                if self.cand[i]:
+                    vals = [k - self.RW if s >= 0 else k for k, s in zip(self.K[i], self.claim[i])]
+                    profile[i] = vals.index(min(vals))
                 continue
             for i, k in self._solve_component(comp).items():
                 profile[i] = k
