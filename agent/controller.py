@@ -36,7 +36,7 @@ from agent.behaviours import (N_RAYS, PROFILES, RAY_ANGLES, Profile, Situation, 
                               heading_error, turning_phase)
 from shared.actions import FD, GT, TD, WAIT, Action
 from shared.model import Model
-from shared.world import Sector, World, shared_wall
+from shared.world import Sector, World, shared_wall, wall_segments
 
 __all__ = ["Command", "Controller", "RUNNING", "DONE", "FAILED", "IDLE", "map_walls",
            "RANGE_ORIGINS"]
@@ -79,49 +79,8 @@ class Command:
 # ---- map geometry -------------------------------------------------------------
 
 def map_walls(world: World) -> np.ndarray:
-    """The known walls, (M, 2, 2): every sector side minus links and door gaps (2r)."""
-    links = {frozenset(p) for p in world.links}
-    segs: set[tuple[float, float, float, float]] = set()
-    for s in world.sectors:
-        for axis, at, lo, hi in _sides(s):
-            holes = []
-            for o in world.sectors:
-                if o is s:
-                    continue
-                wall = shared_wall(s, o)
-                if wall is None or wall.axis != axis or abs(wall.at - at) > 1e-9:
-                    continue
-                if frozenset((s.id, o.id)) in links:
-                    holes.append((wall.lo, wall.hi))
-                for d in world.doors:
-                    if set(d.sectors) == {s.id, o.id}:
-                        along = d.cx if axis == "h" else d.cy
-                        holes.append((along - d.radius, along + d.radius))
-            for a, b in _subtract(lo, hi, holes):
-                key = (a, at, b, at) if axis == "h" else (at, a, at, b)
-                segs.add(tuple(round(x, 9) for x in key))
-    arr = np.array(sorted(segs), dtype=np.float64).reshape(-1, 2, 2)
-    return arr
-
-
-def _sides(s: Sector):
-    return (("h", s.ymin, s.xmin, s.xmax), ("h", s.ymax, s.xmin, s.xmax),
-            ("v", s.xmin, s.ymin, s.ymax), ("v", s.xmax, s.ymin, s.ymax))
-
-
-def _subtract(lo: float, hi: float, holes) -> list[tuple[float, float]]:
-    out, cur = [], lo
-    for a, b in sorted(holes):
-        if b <= cur:
-            continue
-        if a > cur:
-            out.append((cur, min(a, hi)))
-        cur = max(cur, b)
-        if cur >= hi:
-            break
-    if cur < hi:
-        out.append((cur, hi))
-    return [(a, b) for a, b in out if b - a > 1e-9]
+    """The known walls, (M, 2, 2): the same segments physics builds (`wall_segments`)."""
+    return np.array(wall_segments(world), dtype=np.float64).reshape(-1, 2, 2)
 
 
 def _pt_seg(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:

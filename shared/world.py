@@ -21,6 +21,7 @@ __all__ = [
     "World",
     "Wall",
     "shared_wall",
+    "wall_segments",
 ]
 
 
@@ -168,3 +169,68 @@ class World:
             if d.id == did:
                 return d
         raise KeyError(did)
+
+
+def wall_segments(w: World) -> list[tuple[tuple[float, float], tuple[float, float]]]:
+    """Every wall of a world: sector sides minus door gaps (2r) and links, plus the
+    workspace's outer wall, as ((x0, y0), (x1, y1)) segments without duplicates.
+    Physics builds exactly these; a controller knows them as its map."""
+    links = {frozenset(p) for p in w.links}
+    segs: list[tuple[str, float, float, float]] = []
+    shared: dict[int, list[tuple[str, float, float, float]]] = {i: [] for i in range(len(w.sectors))}
+    for i, a in enumerate(w.sectors):
+        for j in range(i + 1, len(w.sectors)):
+            b = w.sectors[j]
+            wall = shared_wall(a, b)
+            if wall is None:
+                continue
+            shared[i].append(tuple(wall))
+            shared[j].append(tuple(wall))
+            if frozenset((a.id, b.id)) in links:
+                continue
+            gaps = []
+            for d in w.doors:
+                if set(d.sectors) == {a.id, b.id}:
+                    along = d.cx if wall.axis == "h" else d.cy
+                    gaps.append((along - d.radius, along + d.radius))
+            for lo, hi in _subtract((wall.lo, wall.hi), gaps):
+                segs.append((wall.axis, wall.at, lo, hi))
+    for i, s in enumerate(w.sectors):
+        for axis, at, lo, hi in _sides(s):
+            cover = [(c[2], c[3]) for c in shared[i] if c[0] == axis and abs(c[1] - at) < 1e-9]
+            for a, b in _subtract((lo, hi), cover):
+                segs.append((axis, at, a, b))
+    segs += [("h", 0.0, 0.0, w.width), ("h", w.height, 0.0, w.width),
+             ("v", 0.0, 0.0, w.height), ("v", w.width, 0.0, w.height)]
+    out = []
+    seen = set()
+    for axis, at, lo, hi in segs:
+        key = (axis, round(at, 9), round(lo, 9), round(hi, 9))
+        if key in seen or hi - lo < 1e-9:
+            continue
+        seen.add(key)
+        out.append(((lo, at), (hi, at)) if axis == "h" else ((at, lo), (at, hi)))
+    return out
+
+
+def _sides(s: Sector) -> list[tuple[str, float, float, float]]:
+    return [("h", s.ymin, s.xmin, s.xmax), ("h", s.ymax, s.xmin, s.xmax),
+            ("v", s.xmin, s.ymin, s.ymax), ("v", s.xmax, s.ymin, s.ymax)]
+
+
+def _subtract(span: tuple[float, float], holes: list[tuple[float, float]]) -> list[tuple[float, float]]:
+    """The parts of interval span not covered by any hole."""
+    out = []
+    lo, hi = span
+    cur = lo
+    for a, b in sorted(holes):
+        if b <= cur:
+            continue
+        if a > cur:
+            out.append((cur, min(a, hi)))
+        cur = max(cur, b)
+        if cur >= hi:
+            break
+    if cur < hi:
+        out.append((cur, hi))
+    return [(a, b) for a, b in out if b - a > 1e-9]

@@ -43,7 +43,7 @@ from typing import NamedTuple
 import numpy as np
 import pymunk
 
-from shared.world import Door, Sector, World, shared_wall
+from shared.world import Door, Sector, World, shared_wall, wall_segments
 
 __all__ = ["Limits", "Box", "PhysicsWorld", "N_SENSORS", "SENSOR_ANGLES", "draw_doors"]
 
@@ -124,7 +124,7 @@ class PhysicsWorld:
         self.space.collision_slop = 0.001
         self._robots: dict[int, _Robot] = {}
         self._order: list[_Robot] = []
-        self.walls: list[tuple[tuple[float, float], tuple[float, float]]] = self._wall_segments()
+        self.walls: list[tuple[tuple[float, float], tuple[float, float]]] = wall_segments(self.world)
         for a, b in self.walls:
             self._add_static(pymunk.Segment(self.space.static_body, a, b, 0.0))
         self.boxes: list[Box] = self._furnish()
@@ -152,45 +152,6 @@ class PhysicsWorld:
         shape.friction = 0.0
         shape.elasticity = 0.0
         self.space.add(shape)
-
-    def _wall_segments(self) -> list[tuple[tuple[float, float], tuple[float, float]]]:
-        w = self.world
-        links = {frozenset(p) for p in w.links}
-        segs: list[tuple[str, float, float, float]] = []
-        shared: dict[int, list[tuple[str, float, float, float]]] = {i: [] for i in range(len(w.sectors))}
-        for i, a in enumerate(w.sectors):
-            for j in range(i + 1, len(w.sectors)):
-                b = w.sectors[j]
-                wall = shared_wall(a, b)
-                if wall is None:
-                    continue
-                shared[i].append(tuple(wall))
-                shared[j].append(tuple(wall))
-                if frozenset((a.id, b.id)) in links:
-                    continue
-                gaps = []
-                for d in w.doors:
-                    if set(d.sectors) == {a.id, b.id}:
-                        along = d.cx if wall.axis == "h" else d.cy
-                        gaps.append((along - d.radius, along + d.radius))
-                for lo, hi in _subtract((wall.lo, wall.hi), gaps):
-                    segs.append((wall.axis, wall.at, lo, hi))
-        for i, s in enumerate(w.sectors):
-            for axis, at, lo, hi in _sides(s):
-                cover = [(c[2], c[3]) for c in shared[i] if c[0] == axis and abs(c[1] - at) < 1e-9]
-                for a, b in _subtract((lo, hi), cover):
-                    segs.append((axis, at, a, b))
-        segs += [("h", 0.0, 0.0, w.width), ("h", w.height, 0.0, w.width),
-                 ("v", 0.0, 0.0, w.height), ("v", w.width, 0.0, w.height)]
-        out = []
-        seen = set()
-        for axis, at, lo, hi in segs:
-            key = (axis, round(at, 9), round(lo, 9), round(hi, 9))
-            if key in seen or hi - lo < 1e-9:
-                continue
-            seen.add(key)
-            out.append(((lo, at), (hi, at)) if axis == "h" else ((at, lo), (at, hi)))
-        return out
 
     def _door_gap(self, d: Door) -> tuple[tuple[float, float], tuple[float, float]]:
         wall = shared_wall(self.world.sector(d.sectors[0]), self.world.sector(d.sectors[1]))
@@ -429,29 +390,6 @@ def _wrap(a: float) -> float:
     if a <= 0:
         a += 2 * math.pi
     return a - math.pi
-
-
-def _sides(s: Sector) -> list[tuple[str, float, float, float]]:
-    return [("h", s.ymin, s.xmin, s.xmax), ("h", s.ymax, s.xmin, s.xmax),
-            ("v", s.xmin, s.ymin, s.ymax), ("v", s.xmax, s.ymin, s.ymax)]
-
-
-def _subtract(span: tuple[float, float], holes: list[tuple[float, float]]) -> list[tuple[float, float]]:
-    """The parts of interval span not covered by any hole."""
-    out = []
-    lo, hi = span
-    cur = lo
-    for a, b in sorted(holes):
-        if b <= cur:
-            continue
-        if a > cur:
-            out.append((cur, min(a, hi)))
-        cur = max(cur, b)
-        if cur >= hi:
-            break
-    if cur < hi:
-        out.append((cur, hi))
-    return [(a, b) for a, b in out if b - a > 1e-9]
 
 
 def _against(s: Sector, side: int, length: float, depth: float, u: float):
