@@ -4,8 +4,10 @@ worldsim, the coordinator and one agent per robot are started as children (each 
 own process group, explicit 127.0.0.1 endpoints, multicast off), supervised until the
 coordinator ends the run, and stopped SIGINT -> SIGTERM -> SIGKILL. Everything lands in
 a run folder: each child's log, the stage log, the coordinator's summary and every
-agent status seen on the wire (statuses.jsonl). At the end the operator table is
-printed in the paper's notation with the summary.
+agent status seen on the wire (statuses.jsonl), a recording of every sample under
+nashteam/<team>/** (run.rec, see shared.recording) and the reports made from them
+(shared.report: operators.md/.csv, summary.md/.json-like report.json, trajectories.png).
+At the end the operator table is printed in the paper's notation with the summary.
 """
 
 from __future__ import annotations
@@ -15,11 +17,13 @@ import json
 import sys
 import threading
 import time
+from contextlib import ExitStack
 from datetime import datetime
 from pathlib import Path
 
 from shared import keys
 from shared.messages import DecodeError, Stage, Status, decode
+from shared.recording import Header, Recorder, Writer
 from shared.supervise import Supervisor, free_ports, python_cmd
 from shared.transport import ZenohArgs, open_session
 from shared.worldfile import load_world
@@ -37,6 +41,10 @@ def configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("--run-dir", default=None, help="run folder (default runs/<time>-<world>)")
     p.add_argument("--timeout", type=float, default=300.0, help="wall seconds before giving up")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
+    p.add_argument("--no-record", action="store_true",
+                   help="do not record the run's Zenoh traffic into run.rec")
+    p.add_argument("--no-report", action="store_true",
+                   help="do not write the reports (operators.md/.csv, summary.md, trajectories.png)")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -71,8 +79,17 @@ def run(args: argparse.Namespace) -> int:
         co.wait_ready(30)
         with open_session(ZenohArgs(team=args.team, listen=(ep[2],),
                                     connect=(ep[0], ep[1]))) as obs, \
-                open(run_dir / "statuses.jsonl", "w", encoding="utf-8") as rec:
+                open(run_dir / "statuses.jsonl", "w", encoding="utf-8") as rec, \
+                ExitStack() as stack:
             lock = threading.Lock()
+            recorder = None
+            if not args.no_record:
+                writer = stack.enter_context(Writer(run_dir / "run.rec", Header(
+                    team=args.team, keyexpr=keys.team_all(args.team), started_ns=time.time_ns(),
+                    world=args.world, meta={"robots": robots, "seed": args.seed})))
+                recorder = Recorder(obs, writer, keys.team_all(args.team), args.team,
+                                    poll_s=1.0).start()
+                stack.callback(recorder.close)
 
             def record(sample) -> None:
                 try:
@@ -116,6 +133,16 @@ def run(args: argparse.Namespace) -> int:
     print(operator_table(seqs, robots))
     print(_summary_text(summary, wall, codes, odometry(run_dir / "statuses.jsonl")))
     (run_dir / "operators.json").write_text(json.dumps({str(r): seqs[r] for r in robots}, indent=1))
+    if not args.no_report:
+        from shared.report import load_run_dir, write_reports
+
+        try:
+            written, notes = write_reports(load_run_dir(run_dir, world=world), run_dir)
+            for note in notes:
+                print(f"report: {note}", file=sys.stderr)
+            print("reports: " + ", ".join(p.name for p in written), flush=True)
+        except Exception as e:  # a report must never turn a good run into a failed one
+            print(f"report: could not be written: {type(e).__name__}: {e}", file=sys.stderr)
     return {"complete": 0, "unreachable": 3}.get(summary.get("status"), 1)
 
 
