@@ -2,20 +2,27 @@
 
 Every process takes the same flags, with the meaning Zenoh's own tools give them:
 `--mode`, `--connect`, `--listen`, `--zenoh-config FILE`, plus `--team` and `--lease-ms`.
-Multicast scouting is off unless a config file turns it on: endpoints are explicit.
+Multicast scouting is off unless a config file turns it on (`scouting: {multicast:
+{enabled: true}}`): endpoints are explicit. The lease is what a process announces to the
+ones it links to: they declare it gone when nothing (data or keep-alive, sent every
+lease/4) has arrived from it for that long. Deployments are in docs/deployment.md.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import re
 import threading
 from collections import deque
 from dataclasses import dataclass, field
 
-__all__ = ["ZenohArgs", "add_zenoh_args", "zenoh_args", "make_config", "open_session", "Inbox"]
+__all__ = ["ZenohArgs", "add_zenoh_args", "zenoh_args", "make_config", "open_session", "Inbox",
+           "DEFAULT_LEASE_MS", "DEFAULT_ROUTER_PORT", "KEEP_ALIVE_DIVISOR", "file_enables_multicast"]
 
 DEFAULT_LEASE_MS = 2000
+DEFAULT_ROUTER_PORT = 7447
+KEEP_ALIVE_DIVISOR = 4  # a keep-alive every lease/4: three may be lost before the lease ends
 
 
 @dataclass(frozen=True, slots=True)
@@ -63,7 +70,7 @@ def make_config(z: ZenohArgs):
     import zenoh
 
     c = zenoh.Config.from_file(z.config_file) if z.config_file else zenoh.Config()
-    if not z.config_file:
+    if not z.config_file or not file_enables_multicast(z.config_file):
         c.insert_json5("scouting/multicast/enabled", "false")
     if z.mode:
         c.insert_json5("mode", json.dumps(z.mode))
@@ -76,10 +83,26 @@ def make_config(z: ZenohArgs):
         c.insert_json5("listen/endpoints", json.dumps(["tcp/127.0.0.1:0"]))
     if z.lease_ms:
         c.insert_json5("transport/link/tx/lease", json.dumps(z.lease_ms))
-        c.insert_json5("transport/link/tx/keep_alive", json.dumps(4))
+        c.insert_json5("transport/link/tx/keep_alive", json.dumps(KEEP_ALIVE_DIVISOR))
     for k, v in z.extra.items():
         c.insert_json5(k, json.dumps(v))
     return c
+
+
+_COMMENT = re.compile(r"//[^\n]*|/\*.*?\*/", re.S)
+_MULTICAST_ON = re.compile(r"""multicast["']?\s*:\s*\{[^{}]*?enabled["']?\s*:\s*true""", re.S)
+
+
+def file_enables_multicast(path: str) -> bool:
+    """Whether a JSON5 config file itself says `multicast: {enabled: true, ...}`.
+
+    Zenoh's default is on; ours is off, so a file must turn it on explicitly."""
+    try:
+        with open(path, encoding="utf-8") as f:
+            text = _COMMENT.sub("", f.read())
+    except OSError:
+        return False  # zenoh reports the unreadable file itself
+    return bool(_MULTICAST_ON.search(text))
 
 
 def open_session(z: ZenohArgs):
