@@ -88,7 +88,7 @@ def run(args: argparse.Namespace) -> int:
                     team=args.team, keyexpr=keys.team_all(args.team), started_ns=time.time_ns(),
                     world=args.world, meta={"robots": robots, "seed": args.seed})))
                 recorder = Recorder(obs, writer, keys.team_all(args.team), args.team,
-                                    poll_s=1.0).start()
+                                    poll_s=0.5).start()
                 stack.callback(recorder.close)
 
             def record(sample) -> None:

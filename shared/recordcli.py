@@ -39,7 +39,8 @@ def check_keyexpr(s: str) -> str:
     try:
         return str(zenoh.KeyExpr(s))
     except Exception as e:  # zenoh.ZError
-        raise UsageError(f"invalid key expression {s!r}: {e}") from None
+        why = str(e).split(" at /", 1)[0]
+        raise UsageError(f"invalid key expression {s!r}: {why}") from None
 
 
 def run(args: argparse.Namespace) -> int:
