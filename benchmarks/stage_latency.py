@@ -6,9 +6,11 @@ finisher: it publishes a `done` event for the current stage on behalf of one rob
 waits until every agent's status for the next stage has arrived (each status is
 published the moment its replica has planned the stage, so arrival is an upper bound of
 "holds its new action"). Next to it, in the same run, the plain Zenoh put-to-callback
-latency between two processes.
+latency between two processes. With `--router`, every measurement is repeated with
+every process a client of one `nashteam router` (the several-machine deployment) and
+printed next to its peer-to-peer row.
 
-    python benchmarks/stage_latency.py [--agents 3 10] [--stages 200]
+    python benchmarks/stage_latency.py [--agents 3 10] [--stages 200] [--router]
 """
 
 from __future__ import annotations
@@ -31,7 +33,9 @@ _ECHO = r"""
 import sys, time, zenoh, json
 from shared.transport import ZenohArgs, open_session
 lat = []
-with open_session(ZenohArgs(listen=(sys.argv[1],))) as s:
+z = (ZenohArgs(mode="client", connect=(sys.argv[1],)) if sys.argv[2:] == ["client"]
+     else ZenohArgs(listen=(sys.argv[1],)))
+with open_session(z) as s:
     def cb(sample):
         lat.append(time.monotonic_ns() - int(sample.payload.to_bytes()))
     s.declare_subscriber("bench/ping", cb)
@@ -41,15 +45,31 @@ print(json.dumps(lat), flush=True)
 """
 
 
-def plain_latency(n: int = 1000) -> list[float]:
-    """Put-to-callback latency (ms) between this process and a child, same clock."""
+def _zenoh(router: str | None, listen: str | None = None) -> ZenohArgs:
+    """This process's session: a client of `router`, else a peer (listening on `listen`)."""
+    if router:
+        return ZenohArgs(mode="client", connect=(router,))
+    return ZenohArgs(listen=(listen,) if listen else ())
+
+
+def _flags(router: str | None, listen: str, *connect: str) -> list[str]:
+    """A child's Zenoh flags: a client of `router`, else a peer listening and connecting."""
+    if router:
+        return ["--mode", "client", "--connect", router]
+    return ["--listen", listen, *(x for ep in connect for x in ("--connect", ep))]
+
+
+def plain_latency(n: int = 1000, router: str | None = None) -> list[float]:
+    """Put-to-callback latency (ms) between this process and a child, same clock
+    (both clients of `router` when given)."""
     port = free_ports(1)[0]
-    ep = f"tcp/127.0.0.1:{port}"
-    child = subprocess.Popen([sys.executable, "-c", _ECHO, ep], stdin=subprocess.PIPE,
-                             stdout=subprocess.PIPE, text=True)
+    ep = router or f"tcp/127.0.0.1:{port}"
+    child = subprocess.Popen([sys.executable, "-c", _ECHO, ep, "client" if router else "peer"],
+                             stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
     try:
         assert child.stdout.readline().startswith("READY")
-        with open_session(ZenohArgs(connect=(ep,))) as s:
+        with open_session(ZenohArgs(mode="client", connect=(ep,)) if router
+                          else ZenohArgs(connect=(ep,))) as s:
             pub = s.declare_publisher("bench/ping", express=True)
             time.sleep(0.3)
             for _ in range(n):
@@ -65,8 +85,10 @@ def plain_latency(n: int = 1000) -> list[float]:
             child.wait()
 
 
-def stage_latency(world_name: str, n_agents: int, stages: int) -> tuple[list[float], list[float]]:
-    """(event -> every agent's status of the new stage, event -> the stage itself), in ms."""
+def stage_latency(world_name: str, n_agents: int, stages: int,
+                  router: str | None = None) -> tuple[list[float], list[float]]:
+    """(event -> every agent's status of the new stage, event -> the stage itself), in ms;
+    every process a client of `router` when given, else peers."""
     world = load_world(world_name)
     robots = [r.id for r in world.robots[:n_agents]]
     ports = free_ports(2 + n_agents)
@@ -74,7 +96,7 @@ def stage_latency(world_name: str, n_agents: int, stages: int) -> tuple[list[flo
     lat: list[float] = []
     co_lat: list[float] = []
     with Supervisor() as sup:
-        with open_session(ZenohArgs(listen=(ep[0],))) as s:
+        with open_session(_zenoh(router, ep[0])) as s:
             token = s.liveliness().declare_token(keys.alive("default", "worldsim"))
             got: dict[tuple[int, int], set[int]] = {}
             cond = threading.Condition()
@@ -116,12 +138,12 @@ def stage_latency(world_name: str, n_agents: int, stages: int) -> tuple[list[flo
 
             co = sup.start("coordinator", python_cmd(
                 "coordinator", "--world", world_name, "--robots", str(n_agents),
-                "--listen", ep[1], "--connect", ep[0], "--log", f"/tmp/stage-bench-{ports[1]}.log"))
+                *_flags(router, ep[1], ep[0]), "--log", f"/tmp/stage-bench-{ports[1]}.log"))
             co.wait_ready(30)
             for i, r in enumerate(robots):
                 sup.start(f"agent-{r}", python_cmd("agent", "--id", str(r), "--world", world_name,
-                                                    "--listen", ep[2 + i], "--connect", ep[0],
-                                                    "--connect", ep[1], "--quiet"))
+                                                    *_flags(router, ep[2 + i], ep[0], ep[1]),
+                                                    "--quiet"))
             for r in robots:
                 sup.get(f"agent-{r}").wait_ready(30)
             tick = 0
@@ -167,25 +189,44 @@ def pct(xs: list[float], p: float) -> float:
     return xs[min(len(xs) - 1, int(round(p / 100 * (len(xs) - 1))))]
 
 
+def _start_router(sup: Supervisor) -> str:
+    """A `nashteam router` child on a free loopback port; its endpoint."""
+    ep = f"tcp/127.0.0.1:{free_ports(1)[0]}"
+    sup.start("router", python_cmd("router", "--listen", ep, "--quiet")).wait_ready(30)
+    return ep
+
+
+def _row(path: str, n: int | str, xs: list[float], target: str = "-") -> str:
+    if not xs:
+        return f"| {path} | {n} | 0 | - | - | {target} |"
+    return (f"| {path} | {n} | {len(xs)} | {statistics.median(xs):.3f} | {pct(xs, 99):.3f} "
+            f"| {target} |")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--agents", type=int, nargs="+", default=[3, 10])
     ap.add_argument("--stages", type=int, default=200)
+    ap.add_argument("--router", action="store_true",
+                    help="also measure every path with all processes clients of a nashteam router")
     a = ap.parse_args()
-    plain = plain_latency()
-    print("| path | agents | samples | p50 ms | p99 ms | target |")
-    print("|---|---|---|---|---|---|")
-    print(f"| plain Zenoh put -> callback (peer to peer) | - | {len(plain)} | "
-          f"{statistics.median(plain):.3f} | {pct(plain, 99):.3f} | - |")
-    for n in a.agents:
-        world = "paper-office" if n <= 3 else _generated(n)
-        lat, co_lat = stage_latency(world, n, a.stages)
-        label = "paper-office" if n <= 3 else "generated office, ~100 vertices"
-        print(f"| done event -> coordinator's stage received ({label}) | {n} | {len(co_lat)} | "
-              f"{statistics.median(co_lat):.3f} | {pct(co_lat, 99):.3f} | - |")
-        print(f"| done event -> all agents hold the new action ({label}) | {n} | {len(lat)} | "
-              f"{statistics.median(lat):.3f} | {pct(lat, 99):.3f} | p50 < 2, p99 < 10 (10 agents) |",
-              flush=True)
+    with Supervisor() as routers:
+        router = _start_router(routers) if a.router else None
+        modes = [("peer to peer", None)] + ([("clients via router", router)] if router else [])
+        print("| path | agents | samples | p50 ms | p99 ms | target |")
+        print("|---|---|---|---|---|---|")
+        for how, r in modes:
+            print(_row(f"plain Zenoh put -> callback ({how})", "-", plain_latency(router=r)),
+                  flush=True)
+        for n in a.agents:
+            world = "paper-office" if n <= 3 else _generated(n)
+            label = "paper-office" if n <= 3 else "generated office, ~100 vertices"
+            for how, r in modes:
+                lat, co_lat = stage_latency(world, n, a.stages, router=r)
+                print(_row(f"done event -> coordinator's stage received ({label}, {how})", n,
+                           co_lat))
+                print(_row(f"done event -> all agents hold the new action ({label}, {how})", n,
+                           lat, "p50 < 2, p99 < 10 (10 agents)"), flush=True)
 
 
 if __name__ == "__main__":
