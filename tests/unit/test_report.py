@@ -1,0 +1,143 @@
+"""Recording file format and the report computations, without processes."""
+
+from __future__ import annotations
+
+import json
+import sys
+
+import pytest
+
+from shared.recording import Header, Record, RecordingError, Writer, read
+from shared.report import (RunData, compute, operators_csv, operators_markdown, sequences,
+                           write_reports)
+
+
+def _write(path, n=5):
+    with Writer(path, Header(team="t1", keyexpr="nashteam/t1/**", started_ns=7,
+                             world="paper-office", meta={"robots": [1]})) as w:
+        for i in range(n):
+            w.write(Record(1000 + i, f"nashteam/t1/agent/1/k{i}", "put", bytes([i]) * i))
+        w.write(Record(2000, "nashteam/t1/alive/agent/1", "alive", b""))
+
+
+def test_recording_round_trips_header_and_records(tmp_path):
+    p = tmp_path / "a.rec"
+    _write(p)
+    rec = read(p)
+    assert rec.warnings == []
+    assert rec.header.team == "t1" and rec.header.world == "paper-office"
+    assert rec.header.meta == {"robots": [1]}
+    assert [r.t_ns for r in rec.records] == [1000, 1001, 1002, 1003, 1004, 2000]
+    assert rec.records[3] == Record(1003, "nashteam/t1/agent/1/k3", "put", b"\x03\x03\x03")
+    assert rec.records[-1].kind == "alive"
+
+
+def test_a_truncated_tail_is_skipped_with_a_warning(tmp_path):
+    p = tmp_path / "a.rec"
+    _write(p)
+    data = p.read_bytes()
+    whole = read(p).records
+    full = len(whole)
+    header_end = 8 + int.from_bytes(data[:4], "big")
+    seen = set()
+    for cut in range(len(data) - 1, header_end - 1, -3):
+        p.write_bytes(data[:cut])
+        rec = read(p)
+        assert len(rec.records) < full
+        assert rec.records == whole[:len(rec.records)]
+        seen.add(len(rec.records))
+    assert len(seen) > 2  # prefixes of several lengths were recovered
+
+
+def test_a_corrupt_frame_ends_the_read(tmp_path):
+    p = tmp_path / "a.rec"
+    _write(p)
+    data = bytearray(p.read_bytes())
+    data[-3] ^= 0xFF
+    p.write_bytes(bytes(data))
+    rec = read(p)
+    assert len(rec.records) == 5 and "checksum" in rec.warnings[0]
+
+
+def test_not_a_recording_is_refused(tmp_path):
+    p = tmp_path / "x.rec"
+    p.write_bytes(b"hello world, not a recording")
+    with pytest.raises(RecordingError):
+        read(p)
+    with pytest.raises(RecordingError):
+        read(tmp_path / "missing.rec")
+
+
+def _status(robot, stage, action, inp="d", sol="s", **kw):
+    return {"robot": robot, "epoch": 1, "stage": stage, "vertex": "", "action": action,
+            "input": inp, "solution": sol, "mode": "run", "distance": kw.get("distance", 0.0),
+            "energy": kw.get("energy", 0.0), "plan_ms": kw.get("plan_ms", 1.0)}
+
+
+def _data() -> RunData:
+    d = RunData(team="t", world_name="", robots=[1, 2])
+    d.statuses = [_status(1, 0, "W()", inp=""), _status(1, 1, "FD(D3,4)"), _status(2, 1, "W()"),
+                  _status(1, 2, "FD(D3,4)"), _status(2, 2, "GT(S2)"),
+                  _status(1, 3, "TD(D3,4,S3)", distance=2.0, energy=3.0, plan_ms=5.0),
+                  _status(2, 3, "GT(S2)", sol="other")]
+    d.stages = [{"epoch": 1, "stage": k, "reason": "start" if k == 1 else "done", "tick": 10 * k,
+                 "digest": "ab" * 32, "members": {1: ("s1", 0.0, 0.0), 2: ("s2", 5.0, 0.0)},
+                 "visited": ["s1", "s2"], "goal": ["s1", "s2", "s3"], "beliefs": {}}
+                for k in (1, 2, 3)]
+    # robot 1 walks s1 -> d -> s3 -> s1 (redundant) ; robot 2 stays in s2 then enters s3 (redundant)
+    d.poses = {1: {t: (t / 20, float(t), 0.0, v) for t, v in
+                   ((10, "s1"), (11, "d1"), (12, "s3"), (13, "s1"))},
+               2: {t: (t / 20, 5.0, float(t - 10), v) for t, v in
+                   ((10, "s2"), (12, "s2"), (14, "s3"))}}
+    return d
+
+
+def test_sequences_count_a_carried_action_once():
+    seqs = sequences(_data().statuses, [1, 2])
+    assert seqs == {1: ["FD(D3,4)", "TD(D3,4,S3)"], 2: ["W()", "GT(S2)"]}
+
+
+def test_compute_counts_entries_time_and_disagreements():
+    rep = compute(_data())
+    assert rep["stages"] == 3
+    r1, r2 = rep["robots_summary"]["1"], rep["robots_summary"]["2"]
+    assert (r1["sector_entries"], r1["redundant_entries"]) == (2, 1)  # s3 new, s1 again
+    assert (r2["sector_entries"], r2["redundant_entries"]) == (1, 1)  # s3 after robot 1
+    assert rep["redundant_entries"] == 2
+    assert rep["sim_time"] == pytest.approx((12 - 10) / 20)  # goal covered when s3 entered
+    assert r1["path_length"] == pytest.approx(2.0)
+    assert (r1["distance"], r1["energy"], r1["plan_ms_max"]) == (2.0, 3.0, 5.0)
+    assert rep["digest_disagreements"] == ["1:3"]
+
+
+def test_operator_tables_in_paper_notation():
+    rep = compute(_data())
+    md = operators_markdown(rep).splitlines()
+    assert md[0] == "| n | Robot 1 | Robot 2 |"
+    assert md[2] == "| 1 | FD(D3,4) | W() |"
+    assert md[3] == "| 2 | TD(D3,4,S3) | GT(S2) |"
+    csv_lines = operators_csv(rep).splitlines()
+    assert csv_lines[0] == "n,Robot 1,Robot 2"
+    assert csv_lines[1] == '1,"FD(D3,4)",W()'
+
+
+def test_reports_are_written_without_matplotlib(tmp_path, monkeypatch):
+    monkeypatch.setitem(sys.modules, "matplotlib", None)  # import fails
+    written, notes = write_reports(_data(), tmp_path)
+    names = {p.name for p in written}
+    assert {"operators.md", "operators.csv", "summary.md", "report.json"} <= names
+    assert "trajectories.png" not in names
+    assert any("matplotlib" in n for n in notes)
+    assert "matplotlib" in (tmp_path / "summary.md").read_text()
+    assert json.loads((tmp_path / "report.json").read_text())["stages"] == 3
+
+
+def test_figure_is_drawn_with_a_world(tmp_path):
+    pytest.importorskip("matplotlib")
+    from shared.worldfile import load_world
+
+    d = _data()
+    d.world, d.world_name = load_world("paper-office"), "paper-office"
+    written, notes = write_reports(d, tmp_path)
+    png = tmp_path / "trajectories.png"
+    assert png in written and png.read_bytes()[:4] == b"\x89PNG"
