@@ -75,22 +75,32 @@ class Run:
         return sum(len(v) for v in self.entries.values())
 
 
-def simulate(world: World, mode: str = "sync", planner: Planner | None = None,
+def simulate(world: World, mode: str = "sync", planner: Planner | str | None = None,
              robots: tuple[int, ...] | None = None, game: str = "team",
              energy: str = "physical", max_stages: int | None = None,
              starts: dict[int, tuple[str, Point]] | None = None) -> Run:
-    """Play the exploration of `world` to its end; see the module docstring."""
+    """Play the exploration of `world` to its end; see the module docstring.
+
+    `planner` is a `Planner` (it plans the stages' `planner` field, "game"), a planner
+    name from `shared.planners.PLANNERS` (every stage input carries it, in its canonical
+    spelling), or None for the game planner with the exact solver.
+    """
     if mode not in MODES:
         raise ValueError(f"unknown mode {mode!r}; use one of {MODES}")
+    kind = "game"
+    if isinstance(planner, str):
+        from shared.planners import canonical
+
+        kind, planner = canonical(planner), None
     planner = planner or Planner(world)
     m = planner.model()
-    first = StageInput.initial(world, robots=robots, game=game, energy=energy)
+    first = StageInput.initial(world, robots=robots, game=game, energy=energy, planner=kind)
     if starts:
         members = tuple(Member.at(r, s, p) for r, (s, p) in sorted(starts.items()))
         order = [s.id for s in world.sectors]
         visited = tuple(sorted({s for s, _ in starts.values()} & set(world.goal), key=order.index))
         first = StageInput(first.team, 0, 1, first.world, members, visited, first.goal,
-                           first.beliefs, game, energy)
+                           first.beliefs, game, energy, kind)
     ids = tuple(x.robot for x in first.members)
     verts = [m.index[x.vertex] for x in first.members]
     pos = [x.position for x in first.members]
@@ -105,7 +115,7 @@ def simulate(world: World, mode: str = "sync", planner: Planner | None = None,
         stage = StageInput(first.team, 0, n, first.world,
                            tuple(Member.at(r, m.ids[v], p) for r, v, p in zip(ids, verts, pos)),
                            tuple(m.ids[v] for v in sorted(visited)), first.goal, first.beliefs,
-                           game, energy)
+                           game, energy, kind)
         pos = [x.position for x in stage.members]
         plan = planner.plan(stage)
         if plan.status in (DONE, UNREACHABLE):

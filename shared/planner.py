@@ -3,7 +3,9 @@
 `plan` builds the stage game from a `StageInput`, solves it (team game: exact or brute
 force; selfish game: best-response dynamics), applies the stall breaker when the
 optimum is all-Wait while reachable goal sectors remain, and binds the answer to the
-input by digests. Every replica that runs `plan` on the same input returns the same
+input by digests. The stage input's `planner` field selects the planner: "game" (the
+paper's, above) or one of the others in `shared.planners` (the same preamble, the same
+stall breaker, the same digests). Every replica that runs `plan` on the same input returns the same
 `Plan`, bit for bit.
 """
 
@@ -103,6 +105,13 @@ class Planner:
             acts = tuple(WAIT for _ in robots)
             names = tuple(m.ids[u] for u in sorted(unexplored))
             return self._result(stage, m, verts, robots, acts, None, status, names)
+        if stage.planner != "game":
+            from shared.planners import plan_other
+
+            acts, cost, status = plan_other(self, stage, m, game, verts, unexplored)
+            if status == STALL:
+                acts, cost = self._stall_break(m, verts, unexplored), None
+            return self._result(stage, m, verts, robots, acts, cost, status, ())
         if stage.game == "selfish":
             prof = solve_selfish(game)
         elif stage.game == "team":
