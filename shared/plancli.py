@@ -26,6 +26,9 @@ def configure(p: argparse.ArgumentParser) -> None:
                    help="sync: every action completes each stage (Table 1's rows); "
                         "event: replan when the first robot finishes")
     p.add_argument("--solver", choices=sorted(SOLVERS), default="exact")
+    p.add_argument("--planner", default="game", metavar="NAME",
+                   help="game (the paper's, default), game-time, uncoordinated, greedy, "
+                        "lookahead (H = 2) or lookahead-H, optimal (small worlds only)")
     p.add_argument("--game", choices=GAMES, default="team")
     p.add_argument("--energy", choices=ENERGY_MODES, default="physical")
     p.add_argument("--robots", type=int, default=None, metavar="N",
@@ -44,8 +47,24 @@ def run(args: argparse.Namespace) -> int:
         ids = tuple(r.id for r in world.robots[:args.robots])
     if not world.robots:
         raise UsageError(f"world {world.name!r} has no robots to plan for")
-    result = simulate(world, args.mode, Planner(world, args.solver), robots=ids, game=args.game,
-                      energy=args.energy)
+    from shared.planner import PlanError
+    from shared.planners import canonical
+
+    try:
+        kind = canonical(args.planner)
+    except ValueError as e:
+        raise UsageError(f"--planner: {e}") from None
+    planner = Planner(world, args.solver)
+    try:
+        if kind == "game":
+            result = simulate(world, args.mode, planner, robots=ids, game=args.game,
+                              energy=args.energy)
+        else:
+            # the other planners use the exact solver where they solve a stage game
+            result = simulate(world, args.mode, kind, robots=ids, game=args.game,
+                              energy=args.energy)
+    except PlanError as e:
+        raise UsageError(str(e)) from None
     if args.json:
         json.dump(run_json(result), sys.stdout, indent=1)
         print()

@@ -35,7 +35,7 @@ def generate(rooms: int, seed: int, robots: int = 3, *, columns: int | None = No
              same_sector: bool = False, second_door: float = 0.3, low_open: float = 0.1,
              clutter: float = 0.8, symmetric: bool = False, door_radius: float = 0.5,
              a: float = 3.0, reward: float = 20.0, robot_diameter: float = 0.55,
-             name: str | None = None) -> World:
+             name: str | None = None, back_door: float = 0.0) -> World:
     """A random office with `rooms` rooms and `robots` robots, fixed by `seed`.
 
     Parameters
@@ -50,6 +50,8 @@ def generate(rooms: int, seed: int, robots: int = 3, *, columns: int | None = No
     second_door: probability that a room has a door to its east neighbour in its row.
     low_open: probability that a door's open probability is low (0.2 or 0.3).
     clutter: room clutter is drawn from {0, 0.1, ..., clutter}; corridors have none.
+    back_door: probability that a north room has a door into the south room of the next
+        corridor block behind it (rooms with three doors, shortcuts between corridors).
     symmetric: a mirror-symmetric office (north rooms mirror south rooms about each
         corridor's axis; one clutter value, doors at the rooms' middles, no second doors,
         every door open), which makes many exact cost ties.
@@ -96,6 +98,8 @@ def generate(rooms: int, seed: int, robots: int = 3, *, columns: int | None = No
         return round(lo + 1.2 + rng.randint(0, max(0, n)) / 10.0, 6)
 
     made = 0
+    north_rows: list[list[Sector | None]] = []
+    south_rows: list[list[Sector | None]] = []
     spine_w: list[Sector] = []
     spine_e: list[Sector] = []
     for b in range(blocks):
@@ -125,6 +129,7 @@ def generate(rooms: int, seed: int, robots: int = 3, *, columns: int | None = No
                 row.append(room)
                 wall_y = yc if side == "south" else yc + _CORR_H
                 door(room, parts[k], Point(along(xa, xb), wall_y))
+            (south_rows if side == "south" else north_rows).append(row)
             if not symmetric:
                 for k in range(cols - 1):
                     left, right = row[k], row[k + 1]
@@ -134,6 +139,12 @@ def generate(rooms: int, seed: int, robots: int = 3, *, columns: int | None = No
                     lo, hi = left.ymin + r + 0.1, left.ymax - r - 0.1
                     y = lo + rng.randint(0, max(0, int(round((hi - lo) * 10)))) / 10.0
                     door(left, right, Point(left.xmax, round(y, 6)))
+    if back_door > 0.0 and not symmetric:
+        for north, south in zip(north_rows, south_rows[1:]):
+            for a_, b_ in zip(north, south):
+                if a_ is None or b_ is None or rng.random() >= back_door:
+                    continue
+                door(a_, b_, Point(along(a_.xmin, a_.xmax), a_.ymax))
     links += [(p.id, q.id) for p, q in zip(spine_w, spine_w[1:])]
     links += [(p.id, q.id) for p, q in zip(spine_e, spine_e[1:])]
     starts = _place(rng, sectors, doors, links, robots, same_sector, robot_diameter)
