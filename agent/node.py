@@ -23,7 +23,7 @@ from shared.messages import (Cmd, DecodeError, DropCounter, End, Event, Scan, St
 from shared.planner import DONE, UNREACHABLE, Planner, PlanError
 from shared.quant import qpos
 from shared.stage import StageInput
-from shared.transport import Inbox, ZenohArgs, open_session
+from shared.transport import DEFAULT_LEASE_MS, Inbox, ZenohArgs, open_session
 from shared.world import Point, World
 
 __all__ = ["AgentConfig", "Agent", "run_agent"]
@@ -38,6 +38,7 @@ class AgentConfig:
     max_speed: float = 0.5
     progress_timeout: float = 8.0
     stage_wait: float = 2.0  # wall seconds a scan may wait for the stage it announces
+    stale_wait: float = 10.0  # wall seconds a stale stage is held still before acting again
     verbose: bool = True
 
 
@@ -83,6 +84,11 @@ class Agent:
         self.odo = _Odometry()
         self.ended = False
         self.last_tick = 0
+        # after a hang or a worldsim restart the held stage is stale: stand still until
+        # a newer stage arrives (the coordinator restages on our rejoin / the world's return)
+        self.stale: tuple[int, int] | None = None  # the stage id that became stale
+        self.stale_since = 0.0
+        self._restart_op = False  # after a stale stage the next operator starts afresh
         self._lock = threading.Lock()
         self._snapshot: dict = {}
         self.pub_cmd = session.declare_publisher(keys.cmd(self.team, self.robot), express=True)
@@ -91,7 +97,7 @@ class Agent:
 
     # ---- stages -------------------------------------------------------------
 
-    def handle_stage(self, payload: bytes) -> None:
+    def handle_stage(self, payload: bytes) -> bool:
         """Plan a newer stage at once (the replica holds its new action); the controller
         switches at the first scan after the stage's tick (docs/protocol.md)."""
         try:
@@ -103,14 +109,14 @@ class Agent:
                 raise DecodeError("stage header and input disagree")
         except (DecodeError, ValueError):
             self.drops.drop("stage")
-            return
+            return False
         sid = (stage.epoch, stage.stage)
         if sid <= self.newest:
             self.drops.drop("stage-stale")
-            return
+            return False
         if stage.world != self.planner.digest:
             self.drops.drop("stage-world")
-            return
+            return False
         self.visited |= set(stage.visited)
         me = next((m for m in stage.members if m.robot == self.robot), None)
         t0 = time.perf_counter()
@@ -121,7 +127,7 @@ class Agent:
                 plan = self.planner.plan(stage)
             except PlanError:
                 self.drops.drop("stage-unplannable")
-                return
+                return False
             v = self.model.index[me.vertex]
             act = plan.action_of(self.robot) if plan.status not in (DONE, UNREACHABLE) else WAIT
             nxt = _Held(stage, sid, act, v, self.model.label(v, act), plan.solution_digest)
@@ -131,6 +137,34 @@ class Agent:
         if self.cfg.verbose:
             print(f"ACT stage={sid[0]}.{sid[1]} robot={self.robot} action={nxt.label} "
                   f"plan_ms={nxt.plan_ms:.3f}", flush=True)
+        return True
+
+    def mark_stale(self, why: str) -> None:
+        """The held stage may be gone (we hung past the lease, or worldsim restarted):
+        stop the robot and act on nothing until a newer stage arrives (docs/faults.md)."""
+        if self.ended or (self.held.stage is None and self.pending is None):
+            return
+        if self.stale is None:
+            self.stale = self.newest
+            self._restart_op = True
+            if self.cfg.verbose:
+                print(f"STALE stage={self.stale[0]}.{self.stale[1]} robot={self.robot} {why}",
+                      flush=True)
+        self.stale_since = time.monotonic()
+        self.stop_robot()
+
+    def check_stale(self, now: float) -> None:
+        """No newer stage came within `stale_wait`: the coordinator never saw us go, so
+        the held stage is still the current one; act on it again from where we are."""
+        if self.stale is not None and now - self.stale_since > self.cfg.stale_wait:
+            self.stale = None
+            self._restart_op = False
+            if self.pending is None and self.held.stage is not None and not self.held.reported:
+                self.controller.set_operator(self.held.vertex, self.held.action, self._pose,
+                                             self._t)
+            if self.cfg.verbose:
+                print(f"UNSTALE stage={self.newest[0]}.{self.newest[1]} robot={self.robot}",
+                      flush=True)
 
     @property
     def newest(self) -> tuple[int, int]:
@@ -142,7 +176,10 @@ class Agent:
         _, nxt = self.pending
         self.pending = None
         h = self.held
-        carried = nxt.action == h.action and nxt.vertex == h.vertex and not h.reported
+        carried = (nxt.action == h.action and nxt.vertex == h.vertex and not h.reported
+                   and not self._restart_op)
+        self._restart_op = False
+        self.stale = None  # a stage newer than the stale one, acted on at a fresh scan
         self.held = nxt
         if not carried:
             self.controller.set_operator(nxt.vertex, nxt.action, self._pose, self._t)
@@ -164,12 +201,17 @@ class Agent:
             self.drops.drop("scan-vertex")
             self._send_cmd(scan.tick, 0.0, 0.0)
             return True
+        if scan.tick + 1 < self.last_tick:  # the clock went back: a restarted worldsim
+            self.mark_stale(f"world restarted (tick {self.last_tick} -> {scan.tick})")
         prev, self.vertex = self.vertex, v
         if not self.model.is_door(v) and self.model.ids[v] in self.world.goal:
             self.visited.add(self.model.ids[v])
         self._odometry(Point(scan.x, scan.y))
         if self.pending is not None and scan.tick > self.pending[0]:
             self._commit()
+        if self.stale is not None:
+            self._send_cmd(scan.tick, 0.0, 0.0)
+            return True
         h = self.held
         if h.stage is None:
             self._send_cmd(scan.tick, 0.0, 0.0)
@@ -283,14 +325,27 @@ def run_agent(cfg: AgentConfig, world: World, stop: threading.Event) -> int:
         waiting: Scan | None = None
         withheld = False
         since = 0.0
+        # a process frozen for half the lease (SIGSTOP, a hung host) may have been dropped
+        # by the others, so the stage it holds is not to be trusted
+        watch = _Watch((cfg.zenoh.lease_ms or DEFAULT_LEASE_MS) / 2000.0, stop)
         try:
             while not stop.is_set() and not agent.ended:
                 inbox.wait(0.05)
+                now = time.monotonic()
+                frozen = watch.frozen(now)
+                if frozen:
+                    agent.mark_stale(f"process frozen {frozen:.1f} s")
+                    waiting, withheld = None, False
+                agent.check_stale(now)
+                stages: list[bytes] = []
                 for kind, sample in inbox.drain():
                     payload = sample.payload.to_bytes()
                     if kind == _STAGE:
-                        agent.handle_stage(payload)
-                    elif kind == _END:
+                        stages.append(payload)  # only the newest of a burst is planned
+                        continue
+                    if stages:
+                        _newest_stage(agent, stages)
+                    if kind == _END:
                         agent.handle_end(payload)
                     else:
                         try:
@@ -305,6 +360,8 @@ def run_agent(cfg: AgentConfig, world: World, stop: threading.Event) -> int:
                         elif withheld:  # the world moved on without us (grace): answer anew
                             withheld = False
                         waiting = scan  # a newer tick supersedes one left unanswered
+                if stages:
+                    _newest_stage(agent, stages)
                 if waiting is not None:
                     if agent.must_wait(waiting) and time.monotonic() - since < cfg.stage_wait:
                         continue
@@ -319,3 +376,39 @@ def run_agent(cfg: AgentConfig, world: World, stop: threading.Event) -> int:
             agent.stop_robot()
             token.undeclare()
     return 0
+
+
+def _newest_stage(agent: Agent, payloads: list[bytes]) -> None:
+    """Plan the newest valid stage of a burst (e.g. those buffered while this process was
+    frozen); the older ones are superseded and counted, never planned or published."""
+    for i in range(len(payloads) - 1, -1, -1):
+        if agent.handle_stage(payloads[i]):
+            if i:
+                agent.drops.drop("stage-superseded")
+            break
+    payloads.clear()
+
+
+class _Watch:
+    """A heartbeat thread that notices the whole process was frozen (all threads stop
+    on SIGSTOP, so the beat has a gap): `frozen(now)` returns the gap once, else 0."""
+
+    def __init__(self, limit: float, stop: threading.Event, period: float = 0.02):
+        self.limit, self.period, self.stop = limit, period, stop
+        self.beat = time.monotonic()
+        self.gap = 0.0
+        threading.Thread(target=self._run, name="agent-watch", daemon=True).start()
+
+    def _run(self) -> None:
+        while not self.stop.wait(self.period):
+            now = time.monotonic()
+            if now - self.beat > self.limit:
+                self.gap = max(self.gap, now - self.beat)
+            self.beat = now
+
+    def frozen(self, now: float) -> float:
+        gap, self.gap = self.gap, 0.0
+        if now - self.beat > self.limit:  # the beat has not run since before a freeze
+            gap = max(gap, now - self.beat)
+            self.beat = now
+        return gap
