@@ -33,6 +33,7 @@ __all__ = ["CoordinatorConfig", "Coordinator", "run"]
 
 _IDLE_WAIT = 0.005  # s between drains when nothing arrived
 _END_LINGER = 0.3  # s to let the End sample leave before the session closes
+_WORLD = 0  # the key of worldsim's state query among the pending queries (robot ids are >= 1)
 
 
 @dataclass(frozen=True, slots=True)
@@ -165,6 +166,8 @@ class Coordinator:
         role, ident = parsed
         put = smp.kind == zenoh.SampleKind.PUT
         if role == "worldsim":
+            if put:
+                self._query_world(now)
             return self.state.on_worldsim(put, now)
         if role == "agent" and ident is not None:
             if put:
@@ -183,7 +186,7 @@ class Coordinator:
         """After a restart, ask a joining agent for its state before the first stage forms."""
         from zenoh.handlers import FifoChannel
 
-        if not (self.restart and self.state.current is None and ident.isdigit()):
+        if not (self.state.restart and self.state.current is None and ident.isdigit()):
             return
         r = int(ident)
         if r not in self.state.world_ids or r in self._queried:
@@ -193,6 +196,37 @@ class Coordinator:
                               timeout=self.cfg.query_timeout)
         self._pending[r] = (h, now + self.cfg.query_timeout + 0.5)
         self.state.held = True
+
+    def _query_world(self, now: float) -> None:
+        """Before the first stage, ask worldsim which stage the agents' commands carry:
+        if the stage log was lost, the new epoch must still be above it."""
+        from zenoh.handlers import FifoChannel
+
+        if self.state.current is not None or _WORLD in self._queried:
+            return
+        self._queried.add(_WORLD)
+        h = self._session.get(keys.world_state(self.team), FifoChannel(4),
+                              timeout=self.cfg.query_timeout)
+        self._pending[_WORLD] = (h, now + self.cfg.query_timeout + 0.5)
+        self.state.held = True
+
+    def _on_world_reply(self, reply, now: float) -> None:
+        ok = reply.ok
+        if ok is None:
+            return
+        try:
+            d = msgpack.unpackb(ok.payload.to_bytes(), raw=False)
+            e, n = d["epoch"], d["stage"]
+        except Exception:
+            self.drops.drop("world_state_decode")
+            return
+        if _count(e) and _count(n) and self.state.adopt_epoch(e, n):
+            self.restart = True
+            self.out(f"EPOCH {self.state.epoch}: the team acts on stage {e}.{n}, "
+                     f"which the stage log does not have; recovering from the agents")
+            for r, v in self.state.robots.items():
+                if v.alive:
+                    self._query_agent(str(r), now)
 
     def _poll_agents(self, now: float) -> bool:
         import zenoh
@@ -208,11 +242,16 @@ class Coordinator:
                 if reply is None:
                     break
                 busy = True
-                self._on_agent_reply(r, reply, now)
+                if r == _WORLD:
+                    self._on_world_reply(reply, now)
+                else:
+                    self._on_agent_reply(r, reply, now)
             if now > deadline:
                 del self._pending[r]
         if not self._pending:
             self.state.release()
+            if not self.state.restart:
+                return busy
             self.out(f"RECOVER agents={sorted(self.run_info.agent_replies)} "
                      f"visited={len(self.state.visited)}/{len(self.state.goal)}")
         return busy
@@ -232,6 +271,10 @@ class Coordinator:
             return
         self.run_info.agent_replies[r] = {"epoch": d.get("epoch"), "stage": d.get("stage"),
                                           "visited": [v for v in visited if isinstance(v, str)]}
+        e, n = d.get("epoch"), d.get("stage")
+        if _count(e) and _count(n) and self.state.adopt_epoch(e, n):
+            self.out(f"EPOCH {self.state.epoch}: agent {r} holds stage {e}.{n}, "
+                     f"which the stage log does not have")
         self._emit(self.state.merge_visited(visited, now))
 
     # ---- outputs ------------------------------------------------------------
@@ -316,6 +359,10 @@ class Coordinator:
             os.replace(tmp, p)
         except OSError as e:
             print(f"coordinator: cannot write summary {p}: {e}", file=sys.stderr, flush=True)
+
+
+def _count(x) -> bool:
+    return isinstance(x, int) and not isinstance(x, bool) and 0 <= x < 2**62
 
 
 def _drain(ch, limit: int = 4096):

@@ -146,6 +146,7 @@ class CoordinatorState:
         self._seen_events: set[tuple] = set()
         self._models: dict[tuple, Model] = {}
         self.held = False  # the adapter holds the first stage back (restart recovery)
+        self.world_lost = False  # worldsim went away mid-run; restage from its new poses
 
     @classmethod
     def resume(cls, world: World, team: str, robots: int | None, replay, now: float,
@@ -189,8 +190,18 @@ class CoordinatorState:
         return self._after_membership("leave", now)
 
     def on_worldsim(self, alive: bool, now: float) -> list[Output]:
+        """worldsim's token came or went. Once a stage exists, losing worldsim forgets
+        every pose (a restarted worldsim is a new simulation: robots at their starts,
+        tick 0); the stage after its return (reason `restart`) is built from its new
+        poses once every alive member has one. The visited set is kept."""
         self.worldsim_alive = alive
-        return self.on_tick(now) if alive else []
+        if not alive:
+            if self.current is not None and not self.ended:
+                self.world_lost = True
+                for rv in self.robots.values():
+                    rv.pose = None
+            return []
+        return self.on_tick(now)
 
     def on_pose(self, pose: Pose, now: float, key_robot: int | None = None) -> list[Output]:
         """A worldsim pose; `key_robot` is the robot id in the sample's key."""
@@ -210,6 +221,12 @@ class CoordinatorState:
         rv.pose = pose
         self.t_last = pose.t if self.t_last is None else max(self.t_last, pose.t)
         grew = rv.alive and self._visit(pose.vertex)
+        if self.world_lost:
+            if not self.worldsim_alive or any(v.alive and v.pose is None
+                                              for v in self.robots.values()):
+                return []
+            self.world_lost = False
+            return self._restage("restart", now)
         if self.current is None:
             return self.on_tick(now)
         if rv.alive and not had_pose and not self._in_stage(pose.robot):
@@ -234,6 +251,9 @@ class CoordinatorState:
         cur = self.current
         if cur is None:
             self.drops["event_future"] += 1
+            return []
+        if self.world_lost:  # sensed in a world that is gone: the restart stage decides
+            self.drops["event_world_lost"] += 1
             return []
         if not self.robots[ev.robot].alive or not self._in_stage(ev.robot):
             self.drops["event_not_member"] += 1
@@ -290,6 +310,16 @@ class CoordinatorState:
                 return []
             reason = "start"
         return self._restage(reason, now)
+
+    def adopt_epoch(self, epoch: int, stage: int) -> bool:
+        """An agent holds stage (epoch, stage) at or beyond our epoch (the stage log was
+        lost): continue above it, as a restart. Only before the first stage."""
+        if self.current is not None or epoch < self.epoch:
+            return False
+        self.epoch = epoch + 1
+        self.next_stage = max(self.next_stage, stage + 1)
+        self.restart = True
+        return True
 
     def release(self) -> None:
         """Let the first stage form (the adapter has finished its recovery queries)."""
@@ -395,6 +425,8 @@ class CoordinatorState:
         self.beliefs[door] = 0 if o < BELIEF_FLOOR else qprob(o)
 
     def _after_membership(self, reason: str, now: float) -> list[Output]:
+        if self.world_lost:
+            return []  # the stage after worldsim's return has the membership then
         if self.current is None:
             return self.on_tick(now)
         in_stage = {m.robot for m in self.current.input.members}
