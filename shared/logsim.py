@@ -78,16 +78,22 @@ class Run:
 def simulate(world: World, mode: str = "sync", planner: Planner | str | None = None,
              robots: tuple[int, ...] | None = None, game: str = "team",
              energy: str = "physical", max_stages: int | None = None,
-             starts: dict[int, tuple[str, Point]] | None = None) -> Run:
+             starts: dict[int, tuple[str, Point]] | None = None,
+             name: str | None = None) -> Run:
     """Play the exploration of `world` to its end; see the module docstring.
 
     `planner` is a `Planner` (it plans the stages' `planner` field, "game"), a planner
     name from `shared.planners.PLANNERS` (every stage input carries it, in its canonical
-    spelling), or None for the game planner with the exact solver.
+    spelling), or None for the game planner with the exact solver. `name` gives the
+    planner name with a `Planner` object (e.g. one with another solver).
     """
     if mode not in MODES:
         raise ValueError(f"unknown mode {mode!r}; use one of {MODES}")
     kind = "game"
+    if name is not None:
+        from shared.planners import canonical
+
+        kind = canonical(name)
     if isinstance(planner, str):
         from shared.planners import canonical
 

@@ -56,13 +56,8 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError(f"--planner: {e}") from None
     planner = Planner(world, args.solver)
     try:
-        if kind == "game":
-            result = simulate(world, args.mode, planner, robots=ids, game=args.game,
-                              energy=args.energy)
-        else:
-            # the other planners use the exact solver where they solve a stage game
-            result = simulate(world, args.mode, kind, robots=ids, game=args.game,
-                              energy=args.energy)
+        result = simulate(world, args.mode, planner, robots=ids, game=args.game,
+                          energy=args.energy, name=kind)
     except PlanError as e:
         raise UsageError(str(e)) from None
     if args.json:
