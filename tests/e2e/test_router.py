@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import signal
+import sys
 import threading
 import time
 from pathlib import Path
@@ -198,3 +199,29 @@ def test_router_stops_on_sigterm_and_clients_without_it_fail_fast(tmp_path):
         bad = sup.start("bad", python_cmd("router", "--config", str(tmp_path / "missing.json5")))
         assert bad.proc.wait(timeout=60) == 2
         assert any("cannot open the router" in x for x in bad.lines), bad.lines
+
+
+@pytest.mark.timeout(200)
+def test_host_scripts_through_a_router(tmp_path):
+    """deploy/router.sh, host-sim.sh (worldsim + coordinator) and host-agents.sh (two agent
+    'hosts') with ROUTER_EP: the run completes and every script exits 0."""
+    root = Path(__file__).resolve().parents[2] / "deploy"
+    rport, = free_ports(1)
+    ep = f"tcp/127.0.0.1:{rport}"
+    env = {"NASHTEAM": str(Path(sys.executable).parent / "nashteam"), "TEAM": "hosts",
+           "ROUTER_EP": ep, "ROUTER_LISTEN": ep, "LEASE_MS": "1000", "ROBOTS": "3"}
+    with Supervisor(env=env, cwd=tmp_path, log_dir=tmp_path / "logs") as sup:
+        router = sup.start("router", [str(root / "router.sh")])
+        assert "lease_ms=1000" in router.wait_ready(60)
+        a1 = sup.start("host-a", [str(root / "host-agents.sh"), "1"])
+        a23 = sup.start("host-b", [str(root / "host-agents.sh"), "2", "3"])
+        for h, n in ((a1, 1), (a23, 2)):
+            h.wait_line(lambda s, n=n: sum(x.startswith("READY agent") for x in h.lines) >= n, 60)
+        sim = sup.start("host-sim", [str(root / "host-sim.sh"), "--log", "s.stagelog",
+                                     "--summary", "s.json"])
+        sim.wait_line(lambda s: s.startswith("END"), 150)
+        assert sim.proc.wait(timeout=60) == 0, sim.lines[-10:]
+        assert a1.proc.wait(timeout=60) == 0, a1.lines[-10:]
+        assert a23.proc.wait(timeout=60) == 0, a23.lines[-10:]
+        stop_clean(sup)
+    assert_complete(json.loads((tmp_path / "s.json").read_text()), goal=12)
