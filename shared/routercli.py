@@ -31,8 +31,9 @@ def configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("--config", "--zenoh-config", dest="config", default=None, metavar="FILE",
                    help="a Zenoh JSON5 config (auth, access control, TLS); flags override it")
     p.add_argument("--lease-ms", type=int, default=None,
-                   help=f"lease announced to clients: a client that sends nothing for this long "
-                        f"is dropped (default: the config file's, else {DEFAULT_LEASE_MS})")
+                   help=f"lease the router announces: its clients drop it after this long "
+                        f"without a word from it (it drops a client after the client's own "
+                        f"lease); default: the config file's, else {DEFAULT_LEASE_MS}")
     p.add_argument("--quiet", action="store_true", help="no LINK lines")
 
 
