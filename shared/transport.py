@@ -51,7 +51,8 @@ def add_zenoh_args(p: argparse.ArgumentParser) -> None:
     g.add_argument("--zenoh-config", default=None, metavar="FILE",
                    help="a Zenoh JSON5 config file; the flags above override it")
     g.add_argument("--lease-ms", type=int, default=None,
-                   help=f"transport lease in ms: how fast a hung peer is declared gone "
+                   help=f"transport lease in ms announced to the others: how fast they declare "
+                        f"this process gone when it hangs or its link dies "
                         f"(default {DEFAULT_LEASE_MS})")
 
 

@@ -22,7 +22,7 @@ from shared.launch import sequences
 from shared.messages import DecodeError, Stage, Status, decode
 from shared.stage import StageInput
 from shared.supervise import Child, Supervisor, free_ports, python_cmd
-from shared.transport import ZenohArgs, open_session
+from shared.transport import ZenohArgs, file_enables_multicast, make_config, open_session
 
 # Table 1, columns (as in test_team.py); consecutive Waits merged
 TABLE1 = {
@@ -225,3 +225,24 @@ def test_host_scripts_through_a_router(tmp_path):
         assert a23.proc.wait(timeout=60) == 0, a23.lines[-10:]
         stop_clean(sup)
     assert_complete(json.loads((tmp_path / "s.json").read_text()), goal=12)
+
+
+@pytest.mark.parametrize("name,mode", [("peer-loopback", "peer"), ("router", "router"),
+                                       ("client", "client")])
+def test_ready_configs_load_with_a_1_to_2_s_lease_and_no_multicast(name, mode):
+    path = Path(__file__).resolve().parents[2] / "deploy" / "configs" / f"{name}.json5"
+    c = make_config(ZenohArgs(mode="", config_file=str(path), lease_ms=0))
+    assert json.loads(c.get_json("mode")) == mode
+    assert 1000 <= json.loads(c.get_json("transport/link/tx/lease")) <= 2000
+    assert json.loads(c.get_json("scouting/multicast/enabled")) is False
+
+
+def test_multicast_stays_off_unless_a_config_file_turns_it_on(tmp_path):
+    silent, on = tmp_path / "silent.json5", tmp_path / "on.json5"
+    silent.write_text('{ mode: "client", // multicast: { enabled: true }\n }')
+    on.write_text('{ scouting: { multicast: { interface: "lo", enabled: true } } }')
+    assert not file_enables_multicast(str(silent))
+    assert file_enables_multicast(str(on))
+    get = lambda p: json.loads(make_config(  # noqa: E731
+        ZenohArgs(mode="", config_file=str(p))).get_json("scouting/multicast/enabled"))
+    assert get(silent) is False and get(on) is True
