@@ -1,0 +1,67 @@
+"""Malformed command lines: exit status 2, one clear message, no traceback."""
+
+from __future__ import annotations
+
+import subprocess
+from concurrent.futures import ThreadPoolExecutor
+
+import pytest
+
+from shared.supervise import free_ports, python_cmd
+
+pytestmark = pytest.mark.timeout(120)
+
+(_PORT,) = free_ports(1)
+_EP = f"tcp/127.0.0.1:{_PORT}"
+
+BAD = {
+    "unknown flag": ["agent", "--id", "1", "--warp-drive"],
+    "agent id not in the world": ["agent", "--id", "9", "--world", "paper-office"],
+    "agent id not a number": ["agent", "--id", "one"],
+    "agent without id": ["agent", "--world", "paper-office"],
+    "negative max speed": ["agent", "--id", "1", "--max-speed", "-1"],
+    "coordinator --robots 0": ["coordinator", "--robots", "0"],
+    "coordinator --robots beyond the world": ["coordinator", "--robots", "7"],
+    "run --robots 0": ["run", "paper-office", "--robots", "0"],
+    "bad team name": ["coordinator", "--team", "Team One!"],
+    "bad endpoint": ["coordinator", "--listen", "nonsense", "--log", "/tmp/x.log"],
+    # not here: `--connect tcp/999.1.1.1:abc` starts and retries for ever (peer connects
+    # are retried in the background); endpoint syntax is checked in shared/transport.py,
+    # not ours: reported in docs/faults.md
+    "missing world file": ["worldsim", "--world", "/nonexistent/world.json"],
+    "missing world for run": ["run", "no-such-world"],
+    "door state maybe": ["worldsim", "--door", "d2-3=maybe"],
+    "unknown door": ["worldsim", "--door", "d99-98=open"],
+    "negative rate": ["worldsim", "--rtf", "-2"],
+    "negative idle rate": ["worldsim", "--idle-rtf", "-1"],
+    "tick rate not dividing physics": ["worldsim", "--tick-hz", "7"],
+    "negative settle": ["coordinator", "--settle", "-1"],
+    "unknown subcommand": ["teleport"],
+    "bad game": ["coordinator", "--game", "chess"],
+    "lease not a number": ["agent", "--id", "1", "--lease-ms", "soon"],
+}
+
+
+def _run(args):
+    return subprocess.run(python_cmd(*args), capture_output=True, text=True, timeout=30)
+
+
+def test_each_malformed_command_line_exits_2_with_one_clear_message():
+    with ThreadPoolExecutor(max_workers=4) as ex:
+        results = dict(zip(BAD, ex.map(_run, BAD.values())))
+    bad = {}
+    for name, r in results.items():
+        err = [ln for ln in r.stderr.splitlines() if ln.strip()]
+        msgs = [ln for ln in err if "error" in ln.lower() or "invalid" in ln.lower()]
+        if r.returncode != 2 or "Traceback" in r.stderr + r.stdout or len(msgs) != 1:
+            bad[name] = (r.returncode, r.stderr[-600:])
+        print(f"{name:40s} -> {r.returncode}: {msgs[0] if msgs else err[-1:]}")
+    assert not bad, bad
+    assert len(BAD) >= 15
+
+
+@pytest.mark.xfail(reason="shared/launch.py (not ours) lets keys.check_id's ValueError escape "
+                          "as a traceback with exit 1; reported in docs/faults.md", strict=True)
+def test_run_with_a_bad_team_name_exits_2():
+    r = _run(["run", "paper-office", "--team", "a/b"])
+    assert r.returncode == 2 and "Traceback" not in r.stderr
