@@ -14,8 +14,9 @@ game-time
     penalty plus one nano-unit, else such free hops beat a penalised Wait and the event
     clock stops. Progress rule: a robot's moves that neither enter an unexplored goal
     sector nor lower its own D_min are left out. Between two first entries every stage
-    then lowers sum_i D_min(x_i) (some robot finishes a move), so every run ends. 2 units was the best
-    of {0.5, 1, 2, 4, 8} on the quality benchmark's quick run (benchmarks/README.md).
+    then lowers sum_i D_min(x_i) (some robot finishes a move), so every run ends. 2 units is the
+    brief's suggestion, kept: it removed the game's waits (35-65 % of robot-stages) from
+    the runs; other values were not swept (benchmarks/README.md).
 
 lookahead (H stages)
     The paper names its one-step horizon as the weakness. lookahead-H minimises the cost
