@@ -12,6 +12,11 @@ is "the" solution; both solvers return it.
 
 Actions after which no unexplored goal sector is reachable would cost infinity: they
 are left out of A_i. A robot from whose vertex none is reachable has only Wait.
+
+A move whose straight drive has zero length (the robot already stands where it would
+end, e.g. on the portal it just crossed) is left out too: it would cost no energy, so
+with equal D_min on both sides it ties with Wait and the fewest-Waits rule would take
+it, and the robot could hop across the same wall forever without moving.
 """
 
 from __future__ import annotations
@@ -70,7 +75,10 @@ class StageGame:
                 d = dmin[x1]
                 if d == INF:
                     continue
-                opts.append(Option(a, model.energy(v, a, p, energy), d,
+                length = model.drive(v, a, p)
+                if not a.is_wait and q(length) == 0:
+                    continue  # already where it would end: a free no-op move (see above)
+                opts.append(Option(a, model.energy(v, a, p, energy, length), d,
                                    x1 if x1 in unexplored else -1))
             if not opts:
                 opts.append(Option(WAIT, 0, 0, -1))

@@ -186,7 +186,15 @@ class Model:
         wall = self._walls[(v, a.target)]
         return wall.nearest(p, self.world.params.portal_clearance)
 
-    def energy(self, v: int, a: Action, p: Point, mode: str = "physical") -> int:
+    def drive(self, v: int, a: Action, p: Point) -> float:
+        """Length of the straight drive of action a from p (0 for Wait)."""
+        if a.is_wait:
+            return 0.0
+        end = self.end_point(v, a, p)
+        return math.hypot(end[0] - p[0], end[1] - p[1])
+
+    def energy(self, v: int, a: Action, p: Point, mode: str = "physical",
+               length: float | None = None) -> int:
         """I_E term of one robot (eq. 9), quantised.
 
         physical: straight length from p to the end point times the eq. (2) factor of
@@ -197,8 +205,7 @@ class Model:
         e = self.edges[(v, a.target)]
         if mode == "graph":
             return e.weight
-        end = self.end_point(v, a, p)
-        return q(math.hypot(end[0] - p[0], end[1] - p[1]) * e.factor)
+        return q((self.drive(v, a, p) if length is None else length) * e.factor)
 
     def label(self, v: int, a: Action) -> str:
         """The paper's notation: FD(D3,4), TD(D3,4,S3), GT(S7), W()."""

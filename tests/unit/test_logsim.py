@@ -142,3 +142,14 @@ def test_runs_are_reproducible(mode):
     a, b = simulate(world, mode), simulate(world, mode, Planner(world, "exact"))
     assert [s.labels for s in a.stages] == [s.labels for s in b.stages]
     assert a.makespan == b.makespan
+
+
+@pytest.mark.parametrize("seed", [11, 18])
+def test_no_hopping_across_a_portal_forever(seed):
+    """Regression: a robot standing on the portal it just crossed had a free zero-length
+    GoTo back; with equal D_min on both sides it tied with Wait, the fewest-Waits rule
+    took it, and event mode hopped across that wall until the stage cap."""
+    w = generate(16, seed, robots=8, same_sector=False, back_door=0.2)
+    for n in range(1, 9):
+        run = simulate(w, "event", robots=tuple(r.id for r in w.robots[:n]))
+        assert run.status == "complete", (seed, n, run.status, len(run.stages))
