@@ -22,7 +22,7 @@ from datetime import datetime
 from pathlib import Path
 
 from shared import keys
-from shared.messages import DecodeError, Stage, Status, decode
+from shared.messages import DecodeError, Status, decode
 from shared.recording import Header, Recorder, Writer
 from shared.supervise import Supervisor, free_ports, python_cmd
 from shared.transport import ZenohArgs, open_session

@@ -17,7 +17,7 @@ import math
 from dataclasses import dataclass, field
 
 from shared.actions import Action
-from shared.planner import DONE, STALL, UNREACHABLE, Planner
+from shared.planner import DONE, UNREACHABLE, Planner
 from shared.quant import as_cost, q
 from shared.stage import Member, StageInput
 from shared.world import Point, World
