@@ -362,6 +362,10 @@ def run_agent(cfg: AgentConfig, world: World, stop: threading.Event) -> int:
                         waiting = scan  # a newer tick supersedes one left unanswered
                 if stages:
                     _newest_stage(agent, stages)
+                frozen = watch.frozen(time.monotonic())  # also mid-iteration, before acting
+                if frozen:
+                    agent.mark_stale(f"process frozen {frozen:.1f} s")
+                    waiting, withheld = None, False
                 if waiting is not None:
                     if agent.must_wait(waiting) and time.monotonic() - since < cfg.stage_wait:
                         continue

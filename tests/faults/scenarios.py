@@ -106,8 +106,11 @@ def agent_hung(tmp: Path, hang_s: float = 2.5, lease_ms: int = 1000) -> dict:
         statuses = [m for _, k, m in after if k == "status"]
         out["first_status_sid"] = (statuses[0].epoch, statuses[0].stage) if statuses else None
         # commands that move the robot after the hang carry a stage newer than the leave
+        # (a cmd answering a scan from before the freeze, for a tick the world has long
+        # passed, is dropped by worldsim as stale and moves nothing: not counted)
         out["moving_cmds_on_stale"] = [(m.epoch, m.stage, m.tick) for _, k, m in after
                                        if k == "cmd" and (m.vel or m.omega)
+                                       and m.tick > leave.tick
                                        and (m.epoch, m.stage) <= leave.sid]
         out["stale_events"] = [ln.text for ln in team.agent_lines(2, "EVENT", after=t_cont)
                                if _sid_of(ln.text) < join.sid]
