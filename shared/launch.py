@@ -54,7 +54,10 @@ def run(args: argparse.Namespace) -> int:
     n = args.robots if args.robots is not None else len(world.robots)
     if not 1 <= n <= len(world.robots):
         raise UsageError(f"--robots {n}: the world has {len(world.robots)} robots")
-    keys.check_id(args.team, "team")
+    try:
+        keys.check_id(args.team, "team")
+    except ValueError as e:
+        raise UsageError(f"--team: {e}") from None
     robots = [r.id for r in world.robots[:n]]
     stamp = datetime.now().strftime("%Y%m%d-%H%M%S")
     run_dir = Path(args.run_dir or Path("runs") / f"{stamp}-{world.name}").resolve()

@@ -60,8 +60,6 @@ def test_each_malformed_command_line_exits_2_with_one_clear_message():
     assert len(BAD) >= 15
 
 
-@pytest.mark.xfail(reason="shared/launch.py (not ours) lets keys.check_id's ValueError escape "
-                          "as a traceback with exit 1; reported in docs/faults.md", strict=True)
 def test_run_with_a_bad_team_name_exits_2():
     r = _run(["run", "paper-office", "--team", "a/b"])
     assert r.returncode == 2 and "Traceback" not in r.stderr
