@@ -60,7 +60,13 @@ def build_parser(only: str | None = None) -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    argv = sys.argv[1:] if argv is None else argv
+    try:
+        return _main(sys.argv[1:] if argv is None else argv)
+    except KeyboardInterrupt:  # interrupted while still starting up
+        return 130
+
+
+def _main(argv: list[str]) -> int:
     only = argv[0] if argv and argv[0] in SUBCOMMANDS else None
     p = build_parser(only)
     args = p.parse_args(argv)

@@ -17,7 +17,7 @@ import threading
 from collections import deque
 from dataclasses import dataclass, field
 
-__all__ = ["ZenohArgs", "add_zenoh_args", "zenoh_args", "make_config", "open_session", "Inbox",
+__all__ = ["ZenohArgs", "add_zenoh_args", "zenoh_args", "check_endpoint", "make_config", "open_session", "Inbox",
            "DEFAULT_LEASE_MS", "DEFAULT_ROUTER_PORT", "KEEP_ALIVE_DIVISOR", "file_enables_multicast"]
 
 DEFAULT_LEASE_MS = 2000
@@ -57,13 +57,50 @@ def add_zenoh_args(p: argparse.ArgumentParser) -> None:
 
 
 def zenoh_args(ns: argparse.Namespace) -> ZenohArgs:
+    """The Zenoh flags of a parsed command line; UsageError names a bad one."""
+    from shared.errors import UsageError
     from shared.keys import check_id
-    check_id(ns.team, "team")
+
+    try:
+        check_id(ns.team, "team")
+        for flag, eps in (("--connect", ns.connect), ("--listen", ns.listen)):
+            for ep in eps:
+                check_endpoint(ep, flag)
+    except ValueError as e:
+        raise UsageError(str(e)) from None
+    if ns.lease_ms is not None and ns.lease_ms <= 0:
+        raise UsageError(f"--lease-ms {ns.lease_ms}: give a positive number of milliseconds")
     return ZenohArgs(team=ns.team, mode=ns.mode or ("peer" if not ns.zenoh_config else ""),
                      connect=tuple(ns.connect), listen=tuple(ns.listen),
                      config_file=ns.zenoh_config,
                      lease_ms=ns.lease_ms if ns.lease_ms is not None else
                      (DEFAULT_LEASE_MS if not ns.zenoh_config else 0))
+
+
+_IP_PROTOCOLS = ("tcp", "udp", "tls", "quic", "ws")
+
+
+def check_endpoint(ep: str, flag: str = "endpoint") -> str:
+    """An endpoint `<protocol>/<host>:<port>` with a real port (and IPv4 octets <= 255).
+
+    Zenoh itself accepts e.g. tcp/999.1.1.1:abc and then retries it forever; other
+    protocols (unixsock-stream, ...) are passed through to Zenoh's own parser.
+    """
+    proto, sep, rest = ep.partition("/")
+    if not sep or not proto or not rest:
+        raise ValueError(f"{flag} {ep!r}: write an endpoint as <protocol>/<host>:<port>, "
+                         f"e.g. tcp/127.0.0.1:7447")
+    if proto not in _IP_PROTOCOLS:
+        return ep
+    addr = rest.split("?", 1)[0].split("#", 1)[0]
+    host, colon, port = addr.rpartition(":")
+    if not colon or not host or not port.isdigit() or not 0 <= int(port) <= 65535:
+        raise ValueError(f"{flag} {ep!r}: the port must be a number in 0..65535, "
+                         f"e.g. {proto}/127.0.0.1:7447")
+    octets = host.split(".")
+    if len(octets) == 4 and all(o.isdigit() for o in octets) and any(int(o) > 255 for o in octets):
+        raise ValueError(f"{flag} {ep!r}: {host} is not an IPv4 address")
+    return ep
 
 
 def make_config(z: ZenohArgs):

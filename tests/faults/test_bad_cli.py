@@ -25,9 +25,10 @@ BAD = {
     "run --robots 0": ["run", "paper-office", "--robots", "0"],
     "bad team name": ["coordinator", "--team", "Team One!"],
     "bad endpoint": ["coordinator", "--listen", "nonsense", "--log", "/tmp/x.log"],
-    # not here: `--connect tcp/999.1.1.1:abc` starts and retries for ever (peer connects
-    # are retried in the background); endpoint syntax is checked in shared/transport.py,
-    # not ours: reported in docs/faults.md
+    "endpoint port not a number": ["agent", "--id", "1", "--connect", "tcp/999.1.1.1:abc"],
+    "endpoint port out of range": ["worldsim", "--listen", "tcp/127.0.0.1:70000"],
+    "endpoint host not an address": ["coordinator", "--connect", "tcp/999.1.1.1:7447"],
+    "negative lease": ["agent", "--id", "1", "--lease-ms", "-5"],
     "missing world file": ["worldsim", "--world", "/nonexistent/world.json"],
     "missing world for run": ["run", "no-such-world"],
     "door state maybe": ["worldsim", "--door", "d2-3=maybe"],
