@@ -9,6 +9,7 @@ the selfish variant found by best-response dynamics.
 from __future__ import annotations
 
 import itertools
+import math
 
 import numpy as np
 from scipy.optimize import linear_sum_assignment
@@ -18,6 +19,7 @@ from shared.game import Profile, StageGame
 __all__ = ["solve_brute", "solve_exact", "solve_selfish", "SOLVERS", "SolverError"]
 
 _EXACT_LIMIT = 2**50  # integer costs up to this are exact in float64 with room to spare
+SMALL_GROUP = 256  # competing groups with at most this many joint options are enumerated
 
 
 class SolverError(Exception):
@@ -65,25 +67,26 @@ def solve_exact(game: StageGame) -> Profile:
 class _Exact:
     def __init__(self, game: StageGame):
         self.game = game
-        n = game.n
-        self.W = n + 1
-        self.RW = game.R * self.W
-        W = self.W
-        self.K = [[c * W + w for c, w in zip(cs, ws)] for cs, ws in zip(game.cost_of, game.wait_of)]
+        self.W = W = game.n + 1
+        self.RW = RW = game.R * W
+        self.K = K = [[c * W + w for c, w in zip(cs, ws)]
+                      for cs, ws in zip(game.cost_of, game.wait_of)]
         self.claim = game.claim_of
-        self.base = [k.index(min(k)) for k in self.K]  # index() finds the lowest on ties
+        self.base: list[int] = []
         # lowest value a robot can reach at all, ignoring competition (for the bound)
-        self.best_any = []
+        self.best_any: list[int] = []
         self.cand: list[dict[int, int]] = []  # robot -> {sector: option index} worth competing for
-        for i, (ks, cs) in enumerate(zip(self.K, self.claim)):
-            kb = ks[self.base[i]]
+        for ks, cs in zip(K, self.claim):
+            kb = min(ks)
+            self.base.append(ks.index(kb))  # index() finds the lowest on ties
             cand: dict[int, int] = {}
-            for j, (k, s) in enumerate(zip(ks, cs)):
-                if s >= 0 and k - self.RW <= kb and (s not in cand or (k, j) < (ks[cand[s]], cand[s])):
-                    cand[s] = j
+            lim = kb + RW
+            for j, s in enumerate(cs):
+                if s >= 0 and ks[j] <= lim and (s not in cand or ks[j] < ks[cand[s]]):
+                    cand[s] = j  # on equal values the lower index, seen first, stays
             self.cand.append(cand)
-            self.best_any.append(min([kb] + [ks[j] - self.RW for j in cand.values()]))
-        hi = max((abs(k) for ks in self.K for k in ks), default=0) + self.RW
+            self.best_any.append(min([kb] + [ks[j] - RW for j in cand.values()]))
+        hi = max(map(max, K), default=0) + RW  # costs are >= 0, so K is too
         if hi >= _EXACT_LIMIT:
             raise SolverError(f"costs up to {hi} nano-units exceed the exact range {_EXACT_LIMIT}")
 
@@ -96,9 +99,33 @@ class _Exact:
                     vals = [k - self.RW if s >= 0 else k for k, s in zip(self.K[i], self.claim[i])]
                     profile[i] = vals.index(min(vals))
                 continue
-            for i, k in self._solve_component(comp).items():
+            if math.prod(len(self.K[i]) for i in comp) <= SMALL_GROUP:
+                chosen = self._enumerate(comp)
+            else:
+                chosen = self._solve_component(comp)
+            for i, k in chosen.items():
                 profile[i] = k
         return tuple(profile)
+
+    def _enumerate(self, comp: list[int]) -> dict[int, int]:
+        """A small group by enumeration: the first minimum in product (= canonical) order.
+
+        Options entering sectors outside the group's competition cannot double-count a
+        reward into the minimum: they are worse than the robot's dummy even with it.
+        """
+        K, claim, RW = self.K, self.claim, self.RW
+        best, best_v = None, None
+        for prof in itertools.product(*(range(len(K[i])) for i in comp)):
+            v = 0
+            seen = set()
+            for i, j in zip(comp, prof):
+                v += K[i][j]
+                if claim[i][j] >= 0:
+                    seen.add(claim[i][j])
+            v -= RW * len(seen)
+            if best_v is None or v < best_v:
+                best_v, best = v, prof
+        return dict(zip(comp, best))
 
     def _components(self) -> list[list[int]]:
         parent = list(range(self.game.n))

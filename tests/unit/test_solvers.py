@@ -22,13 +22,29 @@ from shared.game import StageGame, nash_violations
 from shared.logsim import simulate
 from shared.model import Model
 from shared.planner import Planner
-from shared.solvers import solve_brute, solve_exact, solve_selfish
+from shared import solvers
+from shared.solvers import solve_brute, solve_selfish
 from shared.stage import Member, StageInput
 from shared.world import Point, World
 from shared.worldfile import bundled_worlds, load_world
 from shared.worldgen import generate
 
 MAX_PROFILES = 6000
+
+
+def solve_exact(game):
+    """The exact solver, checked to agree with itself when every competing group goes
+    through the assignment (small groups are otherwise enumerated)."""
+    prof = solvers.solve_exact(game)
+    saved = solvers.SMALL_GROUP
+    solvers.SMALL_GROUP = 0
+    try:
+        assert solvers.solve_exact(game) == prof, "assignment path disagrees with enumeration"
+    finally:
+        solvers.SMALL_GROUP = saved
+    return prof
+
+
 ENERGIES = ("physical", "graph")
 BELIEF_VALUES = (0.05, 0.2, 0.3, 0.5, 0.9, 1.0)
 
