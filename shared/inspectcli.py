@@ -102,10 +102,24 @@ def _decode_sample(key: str, payload: bytes, pats) -> tuple[str, dict]:
     return "other", {"bytes": len(payload)}
 
 
+def _settle(session, limit: float) -> None:
+    """Let a peer session learn the rest of the mesh (gossip links to processes it did
+    not connect to directly form just after open): wait until its peer count has been
+    steady for 0.3 s, at most `limit` seconds."""
+    t_end = time.monotonic() + limit
+    seen, since = -1, time.monotonic()
+    while time.monotonic() < t_end:
+        n = len(list(session.info.peers_zid()))
+        if n != seen:
+            seen, since = n, time.monotonic()
+        elif time.monotonic() - since >= 0.3:
+            return
+        time.sleep(0.05)
+
+
 def snapshot(session, team: str, ke, wait: float, timeout: float) -> dict:
     """What the key expression selects now, as plain data (the --json output)."""
     import zenoh
-    from zenoh.handlers import FifoChannel
 
     pats = [(zenoh.KeyExpr(k), kind, typ) for k, kind, typ in _published(team)]
     q_state, q_world, q_agents = (zenoh.KeyExpr(keys.state(team)),
@@ -118,40 +132,31 @@ def snapshot(session, team: str, ke, wait: float, timeout: float) -> dict:
     if any(p.intersects(ke) for p, _, _ in pats):
         sub = session.declare_subscriber(ke, inbox.sink("sample"))
     t0 = time.monotonic()
+    deadline = t0 + timeout
+    if alive_ke.intersects(ke):
+        out["alive"] = _alive(session, ke, timeout)
+    team_alive = _alive(session, alive_ke, timeout)  # who should answer below
     # queryables: asked with the expression itself, so only what it selects answers
     queried = [n for n, q in (("coordinator", q_state), ("world", q_world), ("agents", q_agents))
                if q.intersects(ke)]
+    while queried:
+        got = _query(session, ke, q_state, q_world, q_agents, max(0.1, deadline - time.monotonic()))
+        for name in ("coordinator", "world"):
+            if name in got:
+                out[name] = got[name]
+        out.setdefault("agents", {}).update(got.get("agents", {}))
+        # a peer link still forming answers nothing yet: ask again while a live process
+        # that should answer has not (bounded by the timeout)
+        missing = _missing(out, team_alive, queried, ke, q_state, q_world, team)
+        if not missing or time.monotonic() + 0.2 > deadline:
+            break
+        time.sleep(0.2)
     if queried:
-        replies = session.get(ke, FifoChannel(256), timeout=timeout)
-        for r in replies:
-            ok = getattr(r, "ok", None)
-            if ok is None:
-                continue
-            rk = zenoh.KeyExpr(str(ok.key_expr))
-            try:
-                data = _plain(msgpack.unpackb(ok.payload.to_bytes(), raw=False,
-                                              strict_map_key=False))
-            except Exception:  # a queryable answering garbage is shown, not fatal
-                data = {"undecodable": True}
-            if q_state.intersects(rk):
-                out["coordinator"] = data
-            elif q_world.intersects(rk):
-                out["world"] = data
-            elif q_agents.intersects(rk):
-                rid = keys.parse_robot(str(rk))
-                out.setdefault("agents", {})[str(rid)] = data
         for name, q in (("coordinator", q_state), ("world", q_world)):
             if name in queried and name not in out and ke.includes(q):
                 out[name] = None  # asked for, no answer
-        if "agents" in queried:
-            out.setdefault("agents", {})
-    if alive_ke.intersects(ke):
-        toks = []
-        for r in session.liveliness().get(ke, FifoChannel(256), timeout=timeout):
-            ok = getattr(r, "ok", None)
-            if ok is not None:
-                toks.append(str(ok.key_expr))
-        out["alive"] = sorted(set(toks))
+        if "agents" not in queried:
+            out.pop("agents", None)
     if sub is not None:
         left = wait - (time.monotonic() - t0)
         if left > 0:
@@ -167,6 +172,63 @@ def snapshot(session, team: str, ke, wait: float, timeout: float) -> dict:
     if out.get("agents"):
         out["digests"] = _digests(out["agents"])
     return out
+
+
+def _alive(session, ke, timeout: float) -> list[str]:
+    from zenoh.handlers import FifoChannel
+
+    toks = []
+    for r in session.liveliness().get(ke, FifoChannel(256), timeout=timeout):
+        ok = getattr(r, "ok", None)
+        if ok is not None:
+            toks.append(str(ok.key_expr))
+    return sorted(set(toks))
+
+
+def _query(session, ke, q_state, q_world, q_agents, timeout: float) -> dict:
+    """One round of the state queryables the expression selects."""
+    import zenoh
+    from zenoh.handlers import FifoChannel
+
+    got: dict = {}
+    for r in session.get(ke, FifoChannel(256), timeout=timeout):
+        ok = getattr(r, "ok", None)
+        if ok is None:
+            continue
+        rk = zenoh.KeyExpr(str(ok.key_expr))
+        try:
+            data = _plain(msgpack.unpackb(ok.payload.to_bytes(), raw=False,
+                                          strict_map_key=False))
+        except Exception:  # a queryable answering garbage is shown, not fatal
+            data = {"undecodable": True}
+        if q_state.intersects(rk):
+            got["coordinator"] = data
+        elif q_world.intersects(rk):
+            got["world"] = data
+        elif q_agents.intersects(rk):
+            got.setdefault("agents", {})[str(keys.parse_robot(str(rk)))] = data
+    return got
+
+
+def _missing(out: dict, alive: list[str], queried: list[str], ke, q_state, q_world,
+             team: str) -> list[str]:
+    """Live processes (by their tokens) whose state the expression selects but that
+    have not answered yet."""
+    missing = []
+    if "coordinator" in queried and "coordinator" not in out and \
+            keys.alive(team, "coordinator") in alive and ke.includes(q_state):
+        missing.append("coordinator")
+    if "world" in queried and "world" not in out and \
+            keys.alive(team, "worldsim") in alive and ke.includes(q_world):
+        missing.append("world")
+    if "agents" in queried:
+        for tok in alive:
+            role = keys.parse_alive(tok)
+            if role and role[0] == "agent" and role[1] not in out.get("agents", {}):
+                import zenoh
+                if ke.intersects(zenoh.KeyExpr(keys.agent_state(team, role[1]))):
+                    missing.append(f"agent {role[1]}")
+    return missing
 
 
 def _fallbacks(session, team: str, ke, latest: dict, out: dict, timeout: float) -> None:
@@ -443,6 +505,7 @@ def run(args: argparse.Namespace) -> int:
     ke = _keyexpr(args.keyexpr or keys.team_all(z.team))
     stop = stop_event() if args.watch else None
     with open_session(z) as session:
+        _settle(session, min(2.0, args.timeout))
         if args.watch:
             return watch(session, z.team, ke, args.json, args.duration, stop)
         snap = snapshot(session, z.team, ke, args.wait, args.timeout)
