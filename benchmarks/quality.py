@@ -152,7 +152,7 @@ def report(rows: list[dict], teams, seeds: int, cmd: str, secs: float) -> str:
                          f"{_fmt([r['ms'] for r in rs], 2)} |")
     L += ["", "## Ratios of completion time (median over worlds of per-world ratios)", "",
           "| size | start | N | game/uncoord. | game-time/uncoord. | greedy/uncoord. | lookahead/uncoord. "
-          "| game/greedy | game-time/optimal | greedy/optimal | lookahead/optimal |", "|---" * 12 + "|"]
+          "| game/greedy | game-time/optimal | greedy/optimal | lookahead/optimal |", "|---" * 11 + "|"]
     f = lambda x: "-" if x is None else f"{x:.2f}"  # noqa: E731
     for size in SIZES:
         for start in STARTS:
