@@ -19,6 +19,7 @@ from typing import Protocol, Sequence
 
 from agent.controller import DONE, FAILED, Controller
 from shared.actions import WAIT, Action
+from shared.logsim import carried_once
 from shared.planner import DONE as PLAN_DONE, UNREACHABLE, Planner
 from shared.quant import qprob, unqprob
 from shared.stage import Member, StageInput
@@ -64,12 +65,7 @@ class TeamRun:
 
     def sequences(self) -> dict[int, list[str]]:
         """Each robot's operators in order, an action carried on counted once."""
-        out: dict[int, list[str]] = {r: [] for r in self.robots}
-        for st in self.stages:
-            for r, lab, car in zip(self.robots, st.labels, st.carried):
-                if not car:
-                    out[r].append(lab)
-        return out
+        return carried_once(self.robots, self.stages)
 
 
 def run_team(world: World, physics: Physics, robots: Sequence[int], t_max: float = 120.0,

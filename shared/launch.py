@@ -150,21 +150,12 @@ def run(args: argparse.Namespace) -> int:
 
 
 def sequences(statuses: Path, robots: list[int]) -> dict[int, list[str]]:
-    """Each robot's operators from its published statuses, in stage order, an action
-    carried on over several stages counted once."""
-    per: dict[int, dict[tuple[int, int], str]] = {r: {} for r in robots}
-    for line in statuses.read_text(encoding="utf-8").splitlines():
-        d = json.loads(line)
-        if d["robot"] in per and d["input"] and d["mode"] == "run":
-            per[d["robot"]][(d["epoch"], d["stage"])] = d["action"]
-    out = {}
-    for r, by_stage in per.items():
-        seq: list[str] = []
-        for sid in sorted(by_stage):
-            if not seq or seq[-1] != by_stage[sid]:
-                seq.append(by_stage[sid])
-        out[r] = seq
-    return out
+    """Each robot's operators from the statuses recorded in a run folder's
+    statuses.jsonl (`shared.report.sequences` on its lines)."""
+    from shared.report import sequences as from_statuses
+
+    lines = statuses.read_text(encoding="utf-8").splitlines()
+    return from_statuses([json.loads(x) for x in lines], robots)
 
 
 def operator_table(seqs: dict[int, list[str]], robots: list[int]) -> str:

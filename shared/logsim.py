@@ -22,10 +22,21 @@ from shared.quant import as_cost, q
 from shared.stage import Member, StageInput
 from shared.world import Point, World
 
-__all__ = ["StageRecord", "Run", "simulate", "MODES"]
+__all__ = ["StageRecord", "Run", "simulate", "MODES", "carried_once"]
 
 MODES = ("sync", "event")
 COMPLETE, STAGE_CAP = "complete", "stage-cap"
+
+
+def carried_once(robots, stages) -> dict[int, list[str]]:
+    """Each robot's labels over stages that have `labels` and `carried` (per robot, in
+    `robots` order), an action carried on into the next stage counted once."""
+    out: dict[int, list[str]] = {r: [] for r in robots}
+    for st in stages:
+        for r, lab, car in zip(robots, st.labels, st.carried):
+            if not car:
+                out[r].append(lab)
+    return out
 
 
 @dataclass(frozen=True, slots=True)
@@ -62,12 +73,7 @@ class Run:
 
     def sequences(self) -> dict[int, list[str]]:
         """Each robot's operators in order, an action carried on counted once."""
-        out: dict[int, list[str]] = {r: [] for r in self.robots}
-        for st in self.stages:
-            for r, lab, car in zip(self.robots, st.labels, st.carried):
-                if not car:
-                    out[r].append(lab)
-        return out
+        return carried_once(self.robots, self.stages)
 
     @property
     def redundant_entries(self) -> int:
