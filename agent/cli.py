@@ -31,10 +31,7 @@ def run(args: argparse.Namespace) -> int:
                          + ", ".join(str(r.id) for r in world.robots))
     if not args.max_speed > 0:
         raise UsageError("--max-speed must be positive")
-    try:
-        z = zenoh_args(args)
-    except ValueError as e:
-        raise UsageError(str(e)) from None
+    z = zenoh_args(args)  # raises UsageError
     stop = stop_event()
     cfg = AgentConfig(robot=args.robot, zenoh=z, max_speed=args.max_speed,
                       progress_timeout=args.progress_timeout, verbose=not args.quiet)

@@ -50,10 +50,7 @@ def run(args: argparse.Namespace) -> int:
     from shared.worldfile import load_world
 
     world = load_world(args.world)
-    try:
-        z = zenoh_args(args)
-    except ValueError as e:
-        raise UsageError(str(e)) from None
+    z = zenoh_args(args)  # raises UsageError
     n = len(world.robots)
     if args.robots is not None and not 1 <= args.robots <= n:
         raise UsageError(f"--robots {args.robots}: world {world.name!r} has {n} robots (1..{n})")

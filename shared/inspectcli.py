@@ -498,10 +498,7 @@ def watch(session, team: str, ke, as_json: bool, duration: float, stop) -> int:
 def run(args: argparse.Namespace) -> int:
     from shared.runtime import stop_event
 
-    try:
-        z = zenoh_args(args)
-    except ValueError as e:
-        raise UsageError(str(e)) from None
+    z = zenoh_args(args)  # raises UsageError
     ke = _keyexpr(args.keyexpr or keys.team_all(z.team))
     stop = stop_event() if args.watch else None
     with open_session(z) as session:

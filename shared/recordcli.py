@@ -47,10 +47,7 @@ def run(args: argparse.Namespace) -> int:
     from shared.recording import Header, Recorder, Writer
     from shared.runtime import announce_ready, stop_event
 
-    try:
-        z = zenoh_args(args)
-    except ValueError as e:
-        raise UsageError(str(e)) from None
+    z = zenoh_args(args)  # raises UsageError
     ke = check_keyexpr(args.keyexpr or keys.team_all(z.team))
     stop = stop_event()
     try:

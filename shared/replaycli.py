@@ -43,10 +43,7 @@ def run(args: argparse.Namespace) -> int:
         header, records = iter_records(args.file)
     except RecordingError as e:
         raise UsageError(str(e)) from None
-    try:
-        z = zenoh_args(args)
-    except ValueError as e:
-        raise UsageError(str(e)) from None
+    z = zenoh_args(args)  # raises UsageError
     stop = stop_event()
     n = 0
     with open_session(z) as s:

@@ -159,10 +159,7 @@ def run(args: argparse.Namespace) -> int:
     from shared.runtime import stop_event
     from shared.worldfile import load_world
 
-    try:
-        z = zenoh_args(args)
-    except ValueError as e:
-        raise UsageError(str(e)) from None
+    z = zenoh_args(args)  # raises UsageError
     display = bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
     save = Path(args.save) if args.save else None
     if save is None and not display:
