@@ -78,6 +78,16 @@ def started(world, robots=2, **kw):
     return s
 
 
+def _join_at_starts(s, w):
+    """Every robot of world w joins and reports its start pose; the state's outputs."""
+    outs = []
+    for r in w.robots:
+        outs += s.on_join(str(r.id), 0.0)
+        outs += s.on_pose(Pose("worldsim", r.id, 0.0, 0, r.position.x, r.position.y, 0.0,
+                               r.sector), 0.0, r.id)
+    return outs
+
+
 # ---- stage 1 ----------------------------------------------------------------
 
 def test_stage_one_waits_for_every_expected_robot_with_a_pose_and_worldsim(world):
@@ -214,11 +224,7 @@ def test_paper_office_stage_one_matches_the_initial_stage_input():
     w = load_world("paper-office")
     s = CoordinatorState(w, "default", 3)
     s.on_worldsim(True, 0.0)
-    outs = []
-    for r in w.robots:
-        outs += s.on_join(str(r.id), 0.0)
-        outs += s.on_pose(Pose("worldsim", r.id, 0.0, 0, r.position.x, r.position.y, 0.0,
-                               r.sector), 0.0, r.id)
+    outs = _join_at_starts(s, w)
     (ns,) = stages(outs)
     assert ns.input == StageInput.initial(w, team="default", epoch=1, stage=1)
     assert ns.input.digest() == StageInput.initial(w, team="default", epoch=1, stage=1).digest()
@@ -359,17 +365,10 @@ def test_log_replay_gives_monotonic_ids_across_restarts(tmp_path, world):
 
 
 def test_bundled_tiny_world_ends_unreachable_once_both_doors_to_r1_are_known_closed():
-    try:
-        w = load_world("tiny")
-    except Exception:
-        pytest.skip("shared/worlds/tiny.json is not there")
+    w = load_world("tiny")
     s = CoordinatorState(w, "t", 2)
     s.on_worldsim(True, 0.0)
-    outs = []
-    for r in w.robots:
-        outs += s.on_join(str(r.id), 0.0)
-        outs += s.on_pose(Pose("worldsim", r.id, 0.0, 0, r.position.x, r.position.y, 0.0,
-                               r.sector), 0.0, r.id)
+    outs = _join_at_starts(s, w)
     assert len(stages(outs)) == 1 and s.visited == {"c1", "r2"}
     s.on_pose(Pose("worldsim", 1, 1.0, 20, 5.0, 1.0, 0.0, "c2"), 1.0, 1)
     assert s.visited == {"c1", "r2", "c2"} and s.ended is None
