@@ -19,7 +19,7 @@ import math
 from dataclasses import dataclass
 from typing import Callable, Sequence
 
-from shared.actions import FD, GT, TD, W
+from shared.core.actions import FD, GT, TD, W
 
 __all__ = [
     "N_RAYS", "RAY_ANGLES", "STOP", "COLLISION_STOP", "WALL_FOLLOW", "AVOID", "DOOR", "GOAL",

@@ -18,12 +18,12 @@ from dataclasses import dataclass, field
 from typing import Protocol, Sequence
 
 from agent.controller import DONE, FAILED, Controller
-from shared.actions import WAIT, Action
-from shared.logsim import carried_once
-from shared.planner import DONE as PLAN_DONE, UNREACHABLE, Planner
-from shared.quant import qprob, unqprob
-from shared.stage import Member, StageInput
-from shared.world import World
+from shared.core.actions import WAIT, Action
+from shared.core.logsim import carried_once
+from shared.core.planners import DONE as PLAN_DONE, UNREACHABLE, Planner
+from shared.core.quant import qprob, unqprob
+from shared.core.stage import Member, StageInput
+from shared.core.world import World
 
 __all__ = ["Physics", "StageLog", "TeamRun", "run_team"]
 

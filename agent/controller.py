@@ -34,9 +34,9 @@ import numpy as np
 
 from agent.behaviours import (N_RAYS, PROFILES, RAY_ANGLES, Profile, Situation, arbitrate,
                               heading_error, turning_phase)
-from shared.actions import FD, GT, TD, WAIT, Action
-from shared.model import Model
-from shared.world import Sector, World, shared_wall, wall_segments
+from shared.core.actions import FD, GT, TD, WAIT, Action
+from shared.core.model import Model
+from shared.core.world import Sector, World, shared_wall, wall_segments
 
 __all__ = ["Command", "Controller", "RUNNING", "DONE", "FAILED", "IDLE", "map_walls",
            "RANGE_ORIGINS"]

@@ -16,15 +16,15 @@ from dataclasses import dataclass
 import msgpack
 
 from agent.controller import Controller
-from shared import keys
-from shared.actions import WAIT, Action
-from shared.messages import (Cmd, DecodeError, DropCounter, End, Event, Scan, Stage, Status,
+from shared.wire import keys
+from shared.core.actions import WAIT, Action
+from shared.wire.messages import (Cmd, DecodeError, DropCounter, End, Event, Scan, Stage, Status,
                              decode, encode)
-from shared.planner import DONE, UNREACHABLE, Planner, PlanError
-from shared.quant import qpos
-from shared.stage import StageInput
-from shared.transport import DEFAULT_LEASE_MS, Inbox, ZenohArgs, open_session
-from shared.world import Point, World
+from shared.core.planners import DONE, UNREACHABLE, Planner, PlanError
+from shared.core.quant import qpos
+from shared.core.stage import StageInput
+from shared.wire.transport import DEFAULT_LEASE_MS, Inbox, ZenohArgs, open_session
+from shared.core.world import Point, World
 
 __all__ = ["AgentConfig", "Agent", "run_agent"]
 
@@ -320,7 +320,7 @@ def run_agent(cfg: AgentConfig, world: World, stop: threading.Event) -> int:
                                   lambda q: q.reply(keys.agent_state(team, rid), agent.snapshot()))
         agent.publish_status()
         token = session.liveliness().declare_token(keys.alive(team, "agent", rid))
-        from shared.runtime import announce_ready
+        from shared.wire.runtime import announce_ready
         announce_ready("agent", robot=rid, team=team)
         waiting: Scan | None = None
         withheld = False

@@ -1,15 +1,15 @@
 """Plan quality: every planner side by side on generated offices, against the optimum.
 
 Run `python benchmarks/quality.py` (about 10 minutes on 2 loaded cores; `--quick` for a
-smoke run). For offices from `shared.worldgen` (back doors on, as `nashteam worldgen`
+smoke run). For offices from `shared.core.worldgen` (back doors on, as `nashteam worldgen`
 makes them) of two sizes, `--seeds` seeds each, teams of 1..8 robots starting spread
 out (distinct sectors) and all together (one room, the usual deployment), every planner
-plays the logical simulator in event mode (`shared.logsim`, the paper's first-finisher
+plays the logical simulator in event mode (`shared.core.logsim`, the paper's first-finisher
 stages, equal speeds). Per run: team completion time (the event-mode makespan: metres at
 unit speed until the last goal sector is first entered), total energy (eq. 2 weighted
 length, all robots), stages, redundant entries (entries into goal sectors already
 visited) and planning time per stage. `optimal` is the offline minimum of the same
-completion time (shared.planners.optimal) on the small offices. Medians with the
+completion time (shared.core.planners.optimal) on the small offices. Medians with the
 interquartile range; ratios are medians of per-world ratios.
 
 Writes benchmarks/results/quality.md and quality.png (unless --no-write).
@@ -27,10 +27,10 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from shared.logsim import simulate  # noqa: E402
-from shared.planner import Planner  # noqa: E402
-from shared.planners.optimal import MAX_SECTORS, optimal_makespan  # noqa: E402
-from shared.worldgen import generate  # noqa: E402
+from shared.core.logsim import simulate  # noqa: E402
+from shared.core.planners import Planner  # noqa: E402
+from shared.core.planners.optimal import MAX_SECTORS, optimal_makespan  # noqa: E402
+from shared.core.worldgen import generate  # noqa: E402
 
 PLANNERS = ("game", "game-time", "uncoordinated", "greedy", "lookahead")
 SIZES = {"small": 5, "medium": 16}  # rooms

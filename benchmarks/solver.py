@@ -27,14 +27,14 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from shared.game import StageGame, nash_violations  # noqa: E402
-from shared.logsim import simulate  # noqa: E402
-from shared.planner import Planner  # noqa: E402
-from shared.solvers import solve_brute, solve_exact  # noqa: E402
-from shared.stage import Member, StageInput  # noqa: E402
-from shared.world import World  # noqa: E402
-from shared.worldfile import load_world  # noqa: E402
-from shared.worldgen import generate, rooms_for_vertices, vertex_count  # noqa: E402
+from shared.core.game import StageGame, nash_violations  # noqa: E402
+from shared.core.logsim import simulate  # noqa: E402
+from shared.core.planners import Planner  # noqa: E402
+from shared.core.solvers import solve_brute, solve_exact  # noqa: E402
+from shared.core.stage import StageInput  # noqa: E402
+from shared.core.world import World  # noqa: E402
+from shared.core.worldfile import load_world  # noqa: E402
+from shared.core.worldgen import generate, rooms_for_vertices, vertex_count  # noqa: E402
 
 PAPER_ORDER = ("s4", "s9", "s2", "s5", "s1", "s12", "s7", "s10", "s3", "s6", "s8", "s11")
 ROTATIONS = (0, 4, 8)  # three start configurations per N: distinct sectors, at their centres
@@ -42,19 +42,7 @@ ROTATIONS = (0, 4, 8)  # three start configurations per N: distinct sectors, at 
 
 def _stages(world: World, planner: Planner, starts: dict | None, k: int) -> list[StageInput]:
     """The first k stage inputs of a synchronous run (as a coordinator would send them)."""
-    run = simulate(world, "sync", planner, starts=starts, max_stages=k)
-    first = StageInput.initial(world)
-    out = []
-    visited = None
-    for rec in run.stages:
-        members = tuple(Member.at(r, v, p) for r, v, p in zip(run.robots, rec.vertices, rec.positions))
-        if visited is None:
-            visited = tuple(sorted({m.vertex for m in members} & set(world.goal),
-                                   key=[s.id for s in world.sectors].index))
-        out.append(StageInput(first.team, 0, rec.n, first.world, members, visited,
-                              first.goal, first.beliefs))
-        visited = rec.visited
-    return out
+    return [rec.input for rec in simulate(world, "sync", planner, starts=starts, max_stages=k).stages]
 
 
 def _time(fn, *args) -> tuple[float, object]:

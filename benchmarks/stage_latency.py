@@ -22,16 +22,16 @@ import sys
 import threading
 import time
 
-from shared import keys
-from shared.messages import DecodeError, Event, Pose, Stage, Status, decode, encode
-from shared.quant import qpos
-from shared.supervise import Supervisor, free_ports, python_cmd
-from shared.transport import ZenohArgs, open_session
-from shared.worldfile import load_world
+from shared.wire import keys
+from shared.wire.messages import DecodeError, Event, Pose, Stage, Status, decode, encode
+from shared.core.quant import qpos
+from shared.wire.supervise import Supervisor, free_ports, python_cmd
+from shared.wire.transport import ZenohArgs, open_session
+from shared.core.worldfile import load_world
 
 _ECHO = r"""
 import sys, time, zenoh, json
-from shared.transport import ZenohArgs, open_session
+from shared.wire.transport import ZenohArgs, open_session
 lat = []
 z = (ZenohArgs(mode="client", connect=(sys.argv[1],)) if sys.argv[2:] == ["client"]
      else ZenohArgs(listen=(sys.argv[1],)))
@@ -176,7 +176,7 @@ def _generated(robots: int) -> str:
     import json
     import tempfile
 
-    from shared.worldgen import generate, to_json
+    from shared.core.worldgen import generate, to_json
 
     f = tempfile.NamedTemporaryFile("w", suffix=".json", delete=False)
     json.dump(to_json(generate(rooms=30, seed=1, robots=robots)), f)

@@ -25,9 +25,9 @@ sys.path = [p for p in sys.path if Path(p or ".").resolve() != Path(__file__).re
 import msgpack  # noqa: E402
 
 from shared import keys  # noqa: E402
-from shared.supervise import Supervisor, free_ports, python_cmd  # noqa: E402
-from shared.transport import ZenohArgs, open_session  # noqa: E402
-from shared.worldfile import load_world  # noqa: E402
+from shared.wire.supervise import Supervisor, free_ports, python_cmd  # noqa: E402
+from shared.wire.transport import ZenohArgs, open_session  # noqa: E402
+from shared.core.worldfile import load_world  # noqa: E402
 from worldsim.engine import Engine, EngineConfig  # noqa: E402
 
 ROBOTS = (1, 3, 10, 20)

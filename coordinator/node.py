@@ -21,13 +21,13 @@ from typing import Callable
 
 import msgpack
 
-from coordinator.log import StageLog
+from shared.wire.stagelog import StageLog
 from coordinator.state import SENDER, CoordinatorState, NewStage, Report, RunEnd
-from shared import keys
-from shared.messages import DecodeError, DropCounter, Event, Pose, Stage, Status, decode, encode
-from shared.runtime import announce_ready
-from shared.transport import Inbox, ZenohArgs, open_session
-from shared.world import World
+from shared.wire import keys
+from shared.wire.messages import DecodeError, DropCounter, Event, Pose, Stage, Status, decode, encode
+from shared.wire.runtime import announce_ready
+from shared.wire.transport import Inbox, ZenohArgs, open_session
+from shared.core.world import World
 
 __all__ = ["CoordinatorConfig", "Coordinator", "run"]
 

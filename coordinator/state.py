@@ -28,11 +28,11 @@ from __future__ import annotations
 from collections import Counter
 from dataclasses import dataclass, field
 
-from shared.messages import End, Event, Pose, Status
-from shared.model import INF, Model
-from shared.quant import qprob, unqprob
-from shared.stage import Member, StageInput, default_beliefs, world_digest
-from shared.world import Point, World
+from shared.wire.messages import End, Event, Pose, Status
+from shared.core.model import INF, Model
+from shared.core.quant import qprob, unqprob
+from shared.core.stage import Member, StageInput, default_beliefs, world_digest
+from shared.core.world import Point, World
 
 __all__ = [
     "NewStage", "RunEnd", "Report", "Output", "RobotView", "CoordinatorState",

@@ -17,20 +17,20 @@ __all__ = ["main", "SUBCOMMANDS", "UsageError"]
 
 # name -> (module, one-line help)
 SUBCOMMANDS: dict[str, tuple[str, str]] = {
-    "plan": ("shared.plancli", "play the logical simulator and print the operator table"),
-    "solve": ("shared.solvecli", "solve one stage input file and print its digests"),
-    "world": ("shared.worldcli", "validate and list world files"),
-    "worldsim": ("worldsim.cli", "run the physics, sensing and localisation process"),
-    "agent": ("agent.cli", "run one robot: behaviour controller and planner replica"),
-    "coordinator": ("coordinator.cli", "run the thin coordinator"),
-    "run": ("shared.launch", "run a whole team: worldsim, coordinator and one agent per robot"),
-    "inspect": ("shared.inspectcli", "query a running team by key expression and print its state"),
-    "view": ("shared.viewcli", "draw the office and the team live from Zenoh"),
-    "record": ("shared.recordcli", "record every sample under the team's key expression"),
-    "replay": ("shared.replaycli", "publish a recording again"),
-    "report": ("shared.reportcli", "make the reports of a run from its recording"),
-    "router": ("shared.routercli", "run a Zenoh router (no zenohd needed)"),
-    "worldgen": ("shared.worldgencli", "generate a random office world file"),
+    "plan": ("shared.commands.plan", "play the logical simulator and print the operator table"),
+    "solve": ("shared.commands.solve", "solve one stage input file and print its digests"),
+    "world": ("shared.commands.world", "validate and list world files"),
+    "worldsim": ("shared.commands.worldsim", "run the physics, sensing and localisation process"),
+    "agent": ("shared.commands.agent", "run one robot: behaviour controller and planner replica"),
+    "coordinator": ("shared.commands.coordinator", "run the thin coordinator"),
+    "run": ("shared.commands.run", "run a whole team: worldsim, coordinator and one agent per robot"),
+    "inspect": ("shared.commands.inspect", "query a running team by key expression and print its state"),
+    "view": ("shared.commands.view", "draw the office and the team live from Zenoh"),
+    "record": ("shared.commands.record", "record every sample under the team's key expression"),
+    "replay": ("shared.commands.replay", "publish a recording again"),
+    "report": ("shared.commands.report", "make the reports of a run from its recording"),
+    "router": ("shared.commands.router", "run a Zenoh router (no zenohd needed)"),
+    "worldgen": ("shared.commands.worldgen", "generate a random office world file"),
 }
 
 
@@ -40,21 +40,13 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: error: {message}\n")
 
 
-
-
 def build_parser(only: str | None = None) -> argparse.ArgumentParser:
     p = _Parser(prog="nashteam", description="Game-theoretic multi-robot exploration over Zenoh.")
     sub = p.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     for name, (spec, help_) in SUBCOMMANDS.items():
         sp = sub.add_parser(name, help=help_, description=help_)
         if only is None or only == name:
-            try:
-                mod = importlib.import_module(spec)
-            except ModuleNotFoundError as e:
-                if e.name != spec:
-                    raise
-                continue  # a role not built yet
-            mod.configure(sp)
+            importlib.import_module(spec).configure(sp)
             sp.set_defaults(_spec=spec)
     return p
 
@@ -74,7 +66,7 @@ def _main(argv: list[str]) -> int:
         p.print_help(sys.stderr)
         return 2
     mod = importlib.import_module(args._spec)
-    from shared.worldfile import WorldError
+    from shared.core.worldfile import WorldError
 
     try:
         return int(mod.run(args) or 0)

@@ -18,9 +18,9 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-from shared.messages import Cmd, DropCounter, Pose, Scan
-from shared.model import Model
-from shared.world import World
+from shared.wire.messages import Cmd, DropCounter, Pose, Scan
+from shared.core.model import Model
+from shared.core.world import World
 from worldsim.physics import PhysicsWorld
 
 __all__ = ["EngineConfig", "Engine", "SENDER"]

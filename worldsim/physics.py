@@ -43,7 +43,7 @@ from typing import NamedTuple
 import numpy as np
 import pymunk
 
-from shared.world import Door, Sector, World, shared_wall, wall_segments
+from shared.core.world import Door, Sector, World, shared_wall, wall_segments
 
 __all__ = ["Limits", "Box", "PhysicsWorld", "N_SENSORS", "SENSOR_ANGLES", "draw_doors"]
 

@@ -28,11 +28,11 @@ import msgpack
 import zenoh
 from zenoh.handlers import FifoChannel, RingChannel
 
-from shared import keys
-from shared.messages import Cmd, Control, DecodeError, DoorState, decode, encode
-from shared.runtime import announce_ready
-from shared.transport import ZenohArgs, open_session
-from shared.world import World
+from shared.wire import keys
+from shared.wire.messages import Cmd, Control, DecodeError, DoorState, decode, encode
+from shared.wire.runtime import announce_ready
+from shared.wire.transport import ZenohArgs, open_session
+from shared.core.world import World
 from worldsim.engine import SENDER, Engine, EngineConfig
 
 __all__ = ["SimConfig", "run_sim"]

@@ -8,9 +8,9 @@ import time
 import msgpack
 import pytest
 
-from shared import keys
-from shared.supervise import Supervisor, free_ports, python_cmd
-from shared.transport import ZenohArgs, open_session
+from shared.wire import keys
+from shared.wire.supervise import Supervisor, free_ports, python_cmd
+from shared.wire.transport import ZenohArgs, open_session
 
 
 @pytest.mark.timeout(60)

@@ -8,11 +8,11 @@ import time
 
 import pytest
 
-from coordinator.log import replay
-from shared import keys
-from shared.messages import Control, encode
-from shared.supervise import Supervisor, free_ports, python_cmd
-from shared.transport import ZenohArgs, open_session
+from shared.wire.stagelog import replay
+from shared.wire import keys
+from shared.wire.messages import Control, encode
+from shared.wire.supervise import Supervisor, free_ports, python_cmd
+from shared.wire.transport import ZenohArgs, open_session
 
 TEAM = "insp"
 

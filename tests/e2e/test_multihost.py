@@ -23,7 +23,7 @@ from pathlib import Path
 
 import pytest
 
-from shared.supervise import Supervisor
+from shared.wire.supervise import Supervisor
 from tests.e2e.test_router import assert_complete, finish, start_router, start_team
 
 ROOT = Path(__file__).resolve().parents[2]

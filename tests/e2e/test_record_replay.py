@@ -8,9 +8,9 @@ import subprocess
 
 import pytest
 
-from shared.report import comparable, load_recording
-from shared.supervise import Supervisor, free_ports, python_cmd
-from shared.worldfile import load_world
+from shared.tools.report import comparable, load_recording
+from shared.wire.supervise import Supervisor, free_ports, python_cmd
+from shared.core.worldfile import load_world
 
 TABLE1 = {
     "1": ["FD(D3,4)", "TD(D3,4,S3)", "FD(D2,3)", "TD(D2,3,S2)", "W()"],

@@ -15,12 +15,12 @@ from pathlib import Path
 
 import pytest
 
-from shared.logsim import simulate
-from shared.planner import Planner
-from shared.stage import Member, StageInput
-from shared.world import World
-from shared.worldfile import bundled_worlds, load_world
-from shared.worldgen import generate, to_json
+from shared.core.logsim import simulate
+from shared.core.planners import Planner
+from shared.core.stage import StageInput
+from shared.core.world import World
+from shared.core.worldfile import bundled_worlds, load_world
+from shared.core.worldgen import generate, to_json
 
 TIMEOUT = 60
 
@@ -54,15 +54,8 @@ def _two_replicas(world: str, stage_file: Path, *extra: str) -> tuple[dict, dict
 
 def _mid_run_stages(world: World, picks: int = 3) -> list[StageInput]:
     """A few stages of an event-mode run, as the coordinator would broadcast them."""
-    first = StageInput.initial(world)
-    run = simulate(world, "event")
-    chosen = []
-    pairs = list(zip(run.stages, run.stages[1:]))
-    for prev, rec in pairs[:: max(1, len(pairs) // picks)][:picks]:
-        members = tuple(Member.at(r, v, p) for r, v, p in zip(run.robots, rec.vertices, rec.positions))
-        chosen.append(StageInput(first.team, 0, rec.n, first.world, members, prev.visited,
-                                 first.goal, first.beliefs))
-    return chosen
+    later = [rec.input for rec in simulate(world, "event").stages[1:]]
+    return later[:: max(1, len(later) // picks)][:picks]
 
 
 def _expected(world: World, stage: StageInput, solver: str = "exact") -> dict:

@@ -17,12 +17,12 @@ from typing import Callable
 
 import pytest
 
-from shared import keys
-from shared.launch import sequences
-from shared.messages import DecodeError, Stage, Status, decode
-from shared.stage import StageInput
-from shared.supervise import Child, Supervisor, free_ports, python_cmd
-from shared.transport import ZenohArgs, file_enables_multicast, make_config, open_session
+from shared.wire import keys
+from shared.tools.launch import sequences
+from shared.wire.messages import DecodeError, Stage, Status, decode
+from shared.core.stage import StageInput
+from shared.wire.supervise import Child, Supervisor, free_ports, python_cmd
+from shared.wire.transport import ZenohArgs, file_enables_multicast, make_config, open_session
 
 # Table 1, columns (as in test_team.py); consecutive Waits merged
 TABLE1 = {
@@ -82,7 +82,7 @@ def finish(co: Child, tmp: Path, team: str, timeout: float = 150) -> dict:
 
 
 class StatusRecorder:
-    """Records a team's agent statuses (the fields shared.launch.sequences reads)."""
+    """Records a team's agent statuses (the fields shared.tools.launch.sequences reads)."""
 
     def __init__(self, path: Path):
         self.path = path

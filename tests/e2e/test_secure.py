@@ -15,8 +15,8 @@ from pathlib import Path
 import pytest
 import zenoh
 
-from shared.supervise import Supervisor, free_ports
-from shared.transport import ZenohArgs, open_session
+from shared.wire.supervise import Supervisor, free_ports
+from shared.wire.transport import ZenohArgs, open_session
 
 ROOT = Path(__file__).resolve().parents[2]
 DEPLOY = ROOT / "deploy"

@@ -12,8 +12,8 @@ from pathlib import Path
 
 import pytest
 
-from coordinator.log import replay
-from shared.supervise import Supervisor, free_ports, python_cmd
+from shared.wire.stagelog import replay
+from shared.wire.supervise import Supervisor, free_ports, python_cmd
 
 ROOT = Path(__file__).resolve().parents[2]
 

@@ -19,11 +19,11 @@ import pytest
 import zenoh
 from zenoh.handlers import FifoChannel, RingChannel
 
-from shared import keys
-from shared.messages import Cmd, Control, DoorState, Pose, Scan, decode, encode
-from shared.supervise import Child, Supervisor, free_ports, python_cmd
-from shared.transport import ZenohArgs, open_session
-from shared.worldfile import load_world
+from shared.wire import keys
+from shared.wire.messages import Cmd, Control, DoorState, Pose, Scan, decode, encode
+from shared.wire.supervise import Child, Supervisor, free_ports, python_cmd
+from shared.wire.transport import ZenohArgs, open_session
+from shared.core.worldfile import load_world
 from worldsim.physics import PhysicsWorld
 
 WORLD = "tiny"  # r1 | r2 rooms over a corridor c1 - c2; robot 2 starts in r2 at (6.5, 4.5)

@@ -1,7 +1,7 @@
 """A small API for fault tests: a team of real processes you can kill, hang and restart.
 
 Every process (worldsim, the coordinator, one agent per robot) is a real OS process in
-its own process group, started with `shared.supervise` on explicit loopback endpoints
+its own process group, started with `shared.wire.supervise` on explicit loopback endpoints
 (so a restarted process listens where the others reconnect), and signalled by process
 group (`Child.signal`), never by name. The harness timestamps every stdout line as it
 arrives, so you can measure "signal sent -> coordinator reacted" without touching the
@@ -48,11 +48,11 @@ from typing import Callable
 
 import msgpack
 
-from shared import keys
-from shared.messages import Control, encode
-from shared.supervise import Child, Supervisor, free_ports, python_cmd
-from shared.transport import ZenohArgs, open_session
-from shared.worldfile import load_world
+from shared.wire import keys
+from shared.wire.messages import Control, encode
+from shared.wire.supervise import Child, Supervisor, free_ports, python_cmd
+from shared.wire.transport import ZenohArgs, open_session
+from shared.core.worldfile import load_world
 
 __all__ = ["Team", "StageLine", "EndLine", "Line", "monotonic_visited"]
 

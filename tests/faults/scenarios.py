@@ -8,9 +8,9 @@ import threading
 import time
 from pathlib import Path
 
-from coordinator.log import replay
-from shared import keys
-from shared.messages import Cmd, Control, DecodeError, Status, decode, encode
+from shared.wire.stagelog import replay
+from shared.wire import keys
+from shared.wire.messages import Cmd, Control, DecodeError, Status, decode, encode
 from tests.faults.harness import Team, monotonic_visited
 
 # when to kill: (kind, robot or reason, text the line starts with / contains)

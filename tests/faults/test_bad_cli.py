@@ -7,7 +7,7 @@ from concurrent.futures import ThreadPoolExecutor
 
 import pytest
 
-from shared.supervise import free_ports, python_cmd
+from shared.wire.supervise import free_ports, python_cmd
 
 pytestmark = pytest.mark.timeout(120)
 

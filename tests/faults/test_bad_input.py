@@ -13,13 +13,13 @@ import time
 import msgpack
 import pytest
 
-from coordinator.log import replay
-from shared import keys
-from shared.logsim import simulate
-from shared.stage import StageInput
-from shared.messages import (Cmd, Control, End, Event, Pose, Scan, Stage, Status, decode,
+from shared.wire.stagelog import replay
+from shared.wire import keys
+from shared.core.logsim import simulate
+from shared.core.stage import StageInput
+from shared.wire.messages import (Cmd, Control, End, Event, Pose, Scan, Stage, Status, decode,
                              encode)
-from shared.worldfile import load_world
+from shared.core.worldfile import load_world
 from tests.faults.harness import Team
 
 pytestmark = [pytest.mark.timeout(180), pytest.mark.slow]

@@ -10,9 +10,9 @@ import pytest
 
 from agent.closedloop import run_team
 from agent.controller import Controller
-from shared.actions import FD, GT, TD, Action
-from shared.model import Model
-from shared.worldfile import load_world
+from shared.core.actions import FD, GT, TD, Action
+from shared.core.model import Model
+from shared.core.worldfile import load_world
 from worldsim.physics import PhysicsWorld
 
 pytestmark = pytest.mark.timeout(60)

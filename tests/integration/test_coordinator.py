@@ -9,13 +9,13 @@ import time
 import msgpack
 import pytest
 
-from shared import keys
-from shared.messages import End, Event, Pose, Stage, decode, encode
-from shared.quant import qpos
-from shared.stage import StageInput
-from shared.supervise import Supervisor, free_ports, python_cmd
-from shared.transport import ZenohArgs, open_session
-from shared.worldfile import load_world
+from shared.wire import keys
+from shared.wire.messages import End, Event, Pose, Stage, decode, encode
+from shared.core.quant import qpos
+from shared.core.stage import StageInput
+from shared.wire.supervise import Supervisor, free_ports, python_cmd
+from shared.wire.transport import ZenohArgs, open_session
+from shared.core.worldfile import load_world
 
 pytestmark = pytest.mark.timeout(60)
 
@@ -147,7 +147,7 @@ def test_coordinator_process_stages_over_zenoh(tmp_path):
     summ = json.loads(summary.read_text())
     assert summ["status"] == "stopped" and summ["stages"] == 3
     assert summ["reasons"] == {"start": 1, "done": 1, "leave": 1}
-    from coordinator.log import replay
+    from shared.wire.stagelog import replay
 
     rp = replay(log)
     assert [(r["epoch"], r["stage"], r["reason"]) for r in rp.records] == [
@@ -218,7 +218,7 @@ def test_coordinator_restarts_from_its_log_merges_agents_visited_and_ends(tmp_pa
     assert any(ln.startswith("END status=complete stages=1 visited=12/12") for ln in second.lines)
     summ = json.loads(summary.read_text())
     assert summ["status"] == "complete" and summ["epoch"] == 2 and summ["sim_time"] > 0
-    from coordinator.log import replay
+    from shared.wire.stagelog import replay
 
     rp = replay(log)
     assert [r["type"] for r in rp.records] == ["stage", "stage", "end"] and rp.ended

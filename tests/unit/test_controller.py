@@ -9,9 +9,9 @@ import pytest
 from agent.behaviours import (AVOID, COLLISION_STOP, DOOR, GOAL, PROFILES, STOP, WALL_FOLLOW,
                               Situation, arbitrate)
 from agent.controller import Command, Controller, map_walls
-from shared.actions import FD, GT, TD, WAIT, W, Action
-from shared.model import Model
-from shared.worldfile import load_world
+from shared.core.actions import FD, GT, TD, WAIT, W, Action
+from shared.core.model import Model
+from shared.core.worldfile import load_world
 
 WORLD = load_world("paper-office")
 MODEL = Model(WORLD)

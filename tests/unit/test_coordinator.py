@@ -6,12 +6,12 @@ import json
 
 import pytest
 
-from coordinator.log import StageLog, replay
+from shared.wire.stagelog import StageLog, replay
 from coordinator.state import COMPLETE, UNREACHABLE, CoordinatorState, NewStage, Report, RunEnd
-from shared.messages import Event, Pose, Status
-from shared.quant import qpos
-from shared.stage import StageInput, solution_digest
-from shared.worldfile import load_world, parse_world
+from shared.wire.messages import Event, Pose, Status
+from shared.core.quant import qpos
+from shared.core.stage import StageInput, solution_digest
+from shared.core.worldfile import load_world, parse_world
 
 pytestmark = pytest.mark.timeout(30)
 

@@ -6,13 +6,13 @@ import json
 
 import pytest
 
-from shared.actions import WAIT
-from shared.logsim import simulate
-from shared.model import Model
-from shared.planner import Planner
-from shared.world import World
-from shared.worldfile import load_world, parse_world
-from shared.worldgen import generate, to_json
+from shared.core.actions import WAIT
+from shared.core.logsim import simulate
+from shared.core.model import Model
+from shared.core.planners import Planner
+from shared.core.world import World
+from shared.core.worldfile import load_world, parse_world
+from shared.core.worldgen import generate, to_json
 
 MODES = ("sync", "event")
 PAPER = load_world("paper-office")

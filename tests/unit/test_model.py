@@ -11,12 +11,12 @@ import math
 import networkx as nx
 import pytest
 
-from shared.actions import FD, GT, TD, WAIT, Action
-from shared.model import INF, Model
-from shared.quant import q
-from shared.world import Point
-from shared.worldfile import load_world
-from shared.worldgen import generate
+from shared.core.actions import FD, GT, TD, WAIT, Action
+from shared.core.model import INF, Model
+from shared.core.quant import q
+from shared.core.world import Point
+from shared.core.worldfile import load_world
+from shared.core.worldgen import generate
 
 PAPER = load_world("paper-office")
 M = Model(PAPER)
@@ -120,8 +120,8 @@ def test_dmin_is_the_cost_to_the_nearest_unexplored_sector():
 def test_dmin_is_inf_where_no_unexplored_sector_is_reachable():
     import json
 
-    from shared.worldfile import parse_world
-    from shared.worldgen import to_json
+    from shared.core.worldfile import parse_world
+    from shared.core.worldgen import to_json
 
     doc = to_json(PAPER)
     doc["workspace"]["width"] = 20.0

@@ -6,8 +6,8 @@ import math
 
 import pytest
 
-from shared.messages import Cmd
-from shared.worldfile import bundled_worlds, load_world
+from shared.wire.messages import Cmd
+from shared.core.worldfile import bundled_worlds, load_world
 from worldsim.engine import Engine, EngineConfig
 from worldsim.physics import Limits, PhysicsWorld, _seg_rect_dist, draw_doors
 

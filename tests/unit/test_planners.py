@@ -6,14 +6,14 @@ import dataclasses
 
 import pytest
 
-from shared.logsim import simulate
-from shared.planner import Planner, PlanError
-from shared.planners import PLANNERS, canonical, parse_planner
-from shared.planners.horizon import Lookahead
-from shared.planners.optimal import optimal_makespan
-from shared.stage import Member, StageInput
-from shared.worldfile import load_world
-from shared.worldgen import generate
+from shared.core.logsim import simulate
+from shared.core.planners import Planner, PlanError
+from shared.core.planners import PLANNERS, canonical, parse_planner
+from shared.core.planners.horizon import Lookahead
+from shared.core.planners.optimal import optimal_makespan
+from shared.core.stage import StageInput
+from shared.core.worldfile import load_world
+from shared.core.worldgen import generate
 
 SEEDS = range(12)
 PAPER = load_world("paper-office")
@@ -90,12 +90,8 @@ def test_lookahead_1_equals_game_stage_by_stage(mode, world):
     assert [dataclasses.astuple(s) for s in look.stages] == [dataclasses.astuple(s) for s in game.stages]
     # the H = 1 search itself (not the name) returns the game's plan on every stage input
     planner = Planner(world)
-    first = StageInput.initial(world)
-    visited = first.visited
     for rec in game.stages:
-        members = tuple(Member.at(r, v, p) for r, v, p in zip(game.robots, rec.vertices, rec.positions))
-        st = dataclasses.replace(first, stage=rec.n, members=members, visited=visited)
-        visited = rec.visited
+        st = rec.input
         ref = planner.plan(st)
         m, g, _ = planner.game(st)
         if g is None or ref.status != "ok":

@@ -7,8 +7,8 @@ import sys
 
 import pytest
 
-from shared.recording import Header, Record, RecordingError, Writer, read
-from shared.report import (RunData, compute, operators_csv, operators_markdown, sequences,
+from shared.wire.recording import Header, Record, RecordingError, Writer, read
+from shared.tools.report import (RunData, compute, operators_csv, operators_markdown, sequences,
                            write_reports)
 
 
@@ -134,7 +134,7 @@ def test_reports_are_written_without_matplotlib(tmp_path, monkeypatch):
 
 def test_figure_is_drawn_with_a_world(tmp_path):
     pytest.importorskip("matplotlib")
-    from shared.worldfile import load_world
+    from shared.core.worldfile import load_world
 
     d = _data()
     d.world, d.world_name = load_world("paper-office"), "paper-office"

@@ -1,6 +1,6 @@
 """The exact solver equals brute force, profile for profile, ties included.
 
-Random small offices (shared.worldgen, 2-12 sectors) and the paper office, random team
+Random small offices (shared.core.worldgen, 2-12 sectors) and the paper office, random team
 states (robots at random vertices and points, random visited sets, random door beliefs),
 both energy modes; constructed ties (robots stacked on one point, mirror-symmetric
 offices, graph energy). Also: team solutions are Nash equilibria (12), selfish dynamics
@@ -18,16 +18,16 @@ import pytest
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
-from shared.game import StageGame, nash_violations
-from shared.logsim import simulate
-from shared.model import Model
-from shared.planner import Planner
-from shared import solvers
-from shared.solvers import solve_brute, solve_selfish
-from shared.stage import Member, StageInput
-from shared.world import Point, World
-from shared.worldfile import bundled_worlds, load_world
-from shared.worldgen import generate
+from shared.core.game import StageGame, nash_violations
+from shared.core.logsim import simulate
+from shared.core.model import Model
+from shared.core.planners import Planner
+from shared.core import solvers
+from shared.core.solvers import solve_brute, solve_selfish
+from shared.core.stage import StageInput
+from shared.core.world import Point, World
+from shared.core.worldfile import bundled_worlds, load_world
+from shared.core.worldgen import generate
 
 MAX_PROFILES = 6000
 
@@ -249,14 +249,7 @@ def test_nash_checker_detects_a_non_equilibrium():
 
 def _stages_of(world: World) -> list[StageInput]:
     """The initial stage and the mid-run stages of an event-mode run of the world."""
-    first = StageInput.initial(world)
-    run = simulate(world, "event", max_stages=12)
-    out = [first]
-    for prev, rec in zip(run.stages, run.stages[1:]):
-        members = tuple(Member.at(r, v, p) for r, v, p in zip(run.robots, rec.vertices, rec.positions))
-        out.append(StageInput(first.team, 0, rec.n, first.world, members, prev.visited,
-                              first.goal, first.beliefs))
-    return out
+    return [rec.input for rec in simulate(world, "event", max_stages=12).stages]
 
 
 @pytest.mark.parametrize("name", bundled_worlds())

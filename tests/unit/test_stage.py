@@ -10,8 +10,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from shared.stage import SCHEMA, Member, StageInput, solution_digest, world_digest
-from shared.worldfile import load_world
+from shared.core.stage import SCHEMA, Member, StageInput, solution_digest, world_digest
+from shared.core.worldfile import load_world
 
 PAPER = load_world("paper-office")
 
@@ -44,7 +44,7 @@ def test_paper_office_stage1_digest_is_stable():
 
 
 def test_paper_office_stage1_solution_digest_is_stable():
-    from shared.planner import Planner
+    from shared.core.planners import Planner
 
     plan = Planner(PAPER).plan(StageInput.initial(PAPER))
     assert plan.labels == ("FD(D3,4)", "FD(D9,10)", "FD(D1,2 1)")

@@ -14,12 +14,12 @@ import sys
 
 import pytest
 
-from shared.game import StageGame
-from shared.logsim import simulate
-from shared.planner import Planner
-from shared.quant import as_cost
-from shared.stage import StageInput
-from shared.worldfile import load_world
+from shared.core.game import StageGame
+from shared.core.logsim import simulate
+from shared.core.planners import Planner
+from shared.core.quant import as_cost
+from shared.core.stage import StageInput
+from shared.core.worldfile import load_world
 
 TABLE1 = [
     ["FD(D3,4)", "FD(D9,10)", "FD(D1,2 1)"],

@@ -14,8 +14,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from shared import cli
-from shared.world import Point, shared_wall
-from shared.worldfile import (
+from shared.core.world import Point, shared_wall
+from shared.core.worldfile import (
     WorldError,
     WorldIssue,
     bundled_worlds,
@@ -26,7 +26,7 @@ from shared.worldfile import (
 
 ROOT = Path(__file__).resolve().parents[2]
 BAD = ROOT / "tests" / "data" / "bad_worlds"
-TINY = ROOT / "shared" / "worlds" / "tiny.json"
+TINY = ROOT / "shared" / "core" / "worlds" / "tiny.json"
 
 # file -> (JSON path of the one issue, fragment of its problem text)
 BAD_WORLDS: dict[str, tuple[str, str]] = {

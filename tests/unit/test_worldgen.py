@@ -7,9 +7,9 @@ import json
 import pytest
 
 from shared.cli import main
-from shared.model import INF, Model
-from shared.worldfile import parse_world
-from shared.worldgen import generate, rooms_for_vertices, to_json, vertex_count
+from shared.core.model import INF, Model
+from shared.core.worldfile import parse_world
+from shared.core.worldgen import generate, rooms_for_vertices, to_json, vertex_count
 
 
 @pytest.mark.parametrize("rooms", [1, 2, 3, 5, 8, 13, 24, 40, 77])

@@ -1,0 +1,38 @@
+"""`nashteam agent --id N --world W`: one robot's process (thin entry point)."""
+
+from __future__ import annotations
+
+import argparse
+
+from shared.wire.transport import add_zenoh_args, zenoh_args
+
+__all__ = ["configure", "run"]
+
+
+def configure(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--id", type=int, required=True, dest="robot", help="robot id in the world file")
+    p.add_argument("--world", default="paper-office", help="bundled world name or file path")
+    p.add_argument("--max-speed", type=float, default=0.5, help="m/s (default 0.5)")
+    p.add_argument("--progress-timeout", type=float, default=8.0,
+                   help="simulated seconds without progress before an operator fails")
+    p.add_argument("--quiet", action="store_true", help="no ACT/EVENT progress lines")
+    add_zenoh_args(p)
+
+
+def run(args: argparse.Namespace) -> int:
+    from agent.node import AgentConfig, run_agent
+    from shared.errors import UsageError
+    from shared.wire.runtime import stop_event
+    from shared.core.worldfile import load_world
+
+    world = load_world(args.world)
+    if args.robot not in {r.id for r in world.robots}:
+        raise UsageError(f"--id {args.robot}: world {world.name!r} has robots "
+                         + ", ".join(str(r.id) for r in world.robots))
+    if not args.max_speed > 0:
+        raise UsageError("--max-speed must be positive")
+    z = zenoh_args(args)  # raises UsageError
+    stop = stop_event()
+    cfg = AgentConfig(robot=args.robot, zenoh=z, max_speed=args.max_speed,
+                      progress_timeout=args.progress_timeout, verbose=not args.quiet)
+    return run_agent(cfg, world, stop)

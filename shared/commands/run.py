@@ -1,0 +1,49 @@
+"""`nashteam run WORLD`: the whole team as separate OS processes over Zenoh on loopback
+(shared.tools.launch)."""
+
+from __future__ import annotations
+
+import argparse
+from datetime import datetime
+from pathlib import Path
+
+__all__ = ["configure", "run"]
+
+
+def configure(p: argparse.ArgumentParser) -> None:
+    p.add_argument("world", help="bundled world name or world file path")
+    p.add_argument("--robots", type=int, default=None, metavar="N", help="the world's first N robots")
+    p.add_argument("--seed", type=int, default=0, help="worldsim seed (doors, furniture)")
+    p.add_argument("--rtf", type=float, default=None,
+                   help="pace worldsim at this real-time factor instead of lockstep")
+    p.add_argument("--team", default="default", help="team name (key prefix nashteam/<team>)")
+    p.add_argument("--run-dir", default=None, help="run folder (default runs/<time>-<world>)")
+    p.add_argument("--timeout", type=float, default=300.0, help="wall seconds before giving up")
+    p.add_argument("--quiet", action="store_true", help="no progress lines")
+    p.add_argument("--no-record", action="store_true",
+                   help="do not record the run's Zenoh traffic into run.rec")
+    p.add_argument("--no-report", action="store_true",
+                   help="do not write the reports (operators.md/.csv, summary.md, trajectories.png)")
+
+
+def run(args: argparse.Namespace) -> int:
+    from shared.core.worldfile import load_world
+    from shared.errors import UsageError
+    from shared.tools.launch import TeamRun, run_team
+    from shared.wire import keys
+
+    world = load_world(args.world)
+    n = args.robots if args.robots is not None else len(world.robots)
+    if not 1 <= n <= len(world.robots):
+        raise UsageError(f"--robots {n}: the world has {len(world.robots)} robots")
+    try:
+        keys.check_id(args.team, "team")
+    except ValueError as e:
+        raise UsageError(f"--team: {e}") from None
+    stamp = datetime.now().strftime("%Y%m%d-%H%M%S")
+    run_dir = Path(args.run_dir or Path("runs") / f"{stamp}-{world.name}").resolve()
+    return run_team(TeamRun(world_arg=args.world, world=world,
+                            robots=tuple(r.id for r in world.robots[:n]), run_dir=run_dir,
+                            team=args.team, seed=args.seed, rtf=args.rtf, timeout=args.timeout,
+                            quiet=args.quiet, record=not args.no_record,
+                            report=not args.no_report))

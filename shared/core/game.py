@@ -1,0 +1,151 @@
+"""One stage of the exploration game: the cost I = -I_R + I_E + I_D (eqs. 7-11).
+
+A `StageGame` fixes, for every robot, its admissible actions (canonical order) and each
+action's own cost c_i(a) = E_i(a) + D_min(x_i^{n+1}) in integer nano-units, and which
+unexplored goal sector the action enters (it may earn the reward there). The team cost
+of a profile is sum_i c_i(a_i) - R * (number of distinct unexplored sectors entered),
+which is eq. (7) with R/k shared among the k robots entering one sector (eq. 8).
+
+Comparison rule (see shared.core.quant): profiles are ordered by (team cost, number of
+Waits, robot 1's action rank, robot 2's action rank, ...). The minimum of that order
+is "the" solution; both solvers return it.
+
+Actions after which no unexplored goal sector is reachable would cost infinity: they
+are left out of A_i. A robot from whose vertex none is reachable has only Wait.
+
+A move whose straight drive has zero length (the robot already stands where it would
+end, e.g. on the portal it just crossed) is left out too: it would cost no energy, so
+with equal D_min on both sides it ties with Wait and the fewest-Waits rule would take
+it, and the robot could hop across the same wall forever without moving.
+"""
+
+from __future__ import annotations
+
+from collections import Counter
+from dataclasses import dataclass
+from typing import Sequence
+
+from shared.core.actions import Action, WAIT
+from shared.core.model import INF, Model
+from shared.core.quant import q
+from shared.core.world import Point
+
+__all__ = ["StageGame", "Option", "Profile", "nash_violations", "GAMES"]
+
+GAMES = ("team", "selfish")
+Profile = tuple[int, ...]  # per robot, the index of its action in its option list
+
+
+@dataclass(frozen=True, slots=True)
+class Option:
+    """One admissible action of one robot with its own cost terms."""
+
+    action: Action
+    energy: int  # I_E term, nano-units
+    dist: int  # D_min of the resulting vertex, nano-units
+    claim: int  # the unexplored goal sector entered (vertex index), or -1
+
+    @property
+    def cost(self) -> int:
+        return self.energy + self.dist
+
+    @property
+    def is_wait(self) -> bool:
+        return self.action.is_wait
+
+
+class StageGame:
+    """The normal-form game of one stage: robots, their options and the cost rule."""
+
+    def __init__(self, model: Model, vertices: Sequence[int], positions: Sequence[Point],
+                 unexplored: frozenset[int], energy: str = "physical"):
+        self.model = model
+        self.vertices = tuple(vertices)
+        self.positions = tuple(positions)
+        self.unexplored = unexplored
+        self.reward = model.world.params.reward
+        self.R = q(self.reward)
+        results = sorted({model.result(v, a) for v in self.vertices for a in model.actions(v)})
+        dmin = dict(zip(results, model.dmin(unexplored, results).tolist()))
+        options: list[tuple[Option, ...]] = []
+        for v, p in zip(self.vertices, self.positions):
+            opts = []
+            for a in model.actions(v):
+                x1 = model.result(v, a)
+                d = dmin[x1]
+                if d == INF:
+                    continue
+                length = model.drive(v, a, p)
+                if not a.is_wait and q(length) == 0:
+                    continue  # already where it would end: a free no-op move (see above)
+                opts.append(Option(a, model.energy(v, a, p, energy, length), d,
+                                   x1 if x1 in unexplored else -1))
+            if not opts:
+                opts.append(Option(WAIT, 0, 0, -1))
+            options.append(tuple(opts))
+        self.options: tuple[tuple[Option, ...], ...] = tuple(options)
+        # the same numbers as plain tuples, for the solvers' inner loops
+        self.cost_of = tuple(tuple(o.energy + o.dist for o in row) for row in options)
+        self.wait_of = tuple(tuple(1 if o.action.is_wait else 0 for o in row) for row in options)
+        self.claim_of = tuple(tuple(o.claim for o in row) for row in options)
+
+    @property
+    def n(self) -> int:
+        return len(self.vertices)
+
+    def actions(self, profile: Profile) -> tuple[Action, ...]:
+        return tuple(self.options[i][k].action for i, k in enumerate(profile))
+
+    def team_cost(self, profile: Profile) -> int:
+        """I(a_1..a_N) = -I_R + I_E + I_D, exact (nano-units)."""
+        total = 0
+        claimed = set()
+        for i, k in enumerate(profile):
+            o = self.options[i][k]
+            total += o.cost
+            if o.claim >= 0:
+                claimed.add(o.claim)
+        return total - self.R * len(claimed)
+
+    def own_cost(self, i: int, profile: Profile) -> int:
+        """Robot i's own terms in the selfish game: E_i + D_min,i - R/k (floor in nano-units)."""
+        o = self.options[i][profile[i]]
+        if o.claim < 0:
+            return o.cost
+        k = sum(1 for j, kj in enumerate(profile) if self.options[j][kj].claim == o.claim)
+        return o.cost - self.R // k
+
+    def key(self, profile: Profile) -> tuple:
+        """The comparison rule's sort key of a team profile."""
+        return (self.team_cost(profile), self.waits(profile), profile)
+
+    def waits(self, profile: Profile) -> int:
+        return sum(1 for i, k in enumerate(profile) if self.options[i][k].is_wait)
+
+    def all_wait(self, profile: Profile) -> bool:
+        return all(self.options[i][k].is_wait for i, k in enumerate(profile))
+
+    def claims(self, profile: Profile) -> Counter:
+        return Counter(self.options[i][k].claim for i, k in enumerate(profile)
+                       if self.options[i][k].claim >= 0)
+
+
+def nash_violations(game: StageGame, profile: Profile, kind: str = "team") -> list[tuple[int, int, int]]:
+    """Deviations that break the Nash inequalities (12) at `profile`.
+
+    Returns (robot, option index, gain) for every unilateral change that lowers the
+    deviating robot's cost (the team cost in the team game, its own in the selfish one).
+    An empty list means `profile` is a Nash equilibrium.
+    """
+    cost = game.team_cost if kind == "team" else None
+    out = []
+    for i in range(game.n):
+        base = cost(profile) if cost else game.own_cost(i, profile)
+        for k in range(len(game.options[i])):
+            if k == profile[i]:
+                continue
+            alt = profile[:i] + (k,) + profile[i + 1:]
+            c = cost(alt) if cost else game.own_cost(i, alt)
+            if c < base:
+                out.append((i, k, base - c))
+    return out

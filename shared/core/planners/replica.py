@@ -1,0 +1,106 @@
+"""A planner replica's whole job: stage input in, joint action out (pure, deterministic).
+
+`Planner.plan` checks the stage input against its world, detects "done" and
+"unreachable", builds the stage's `Context` once, calls the planner the input's `planner`
+field names (shared.core.planners.registry: the paper's game or another), applies the
+stall breaker when that planner found nothing to do while reachable goal sectors remain,
+and binds the answer to the input by digests. Every replica that runs `plan` on the same
+input returns the same `Plan`, bit for bit.
+"""
+
+from __future__ import annotations
+
+from collections import OrderedDict
+
+import numpy as np
+
+from shared.core.actions import WAIT, Action
+from shared.core.game import StageGame
+from shared.core.model import INF, Model
+from shared.core.planners.base import DONE, OK, STALL, UNREACHABLE, Context, Plan, PlanError
+from shared.core.planners.registry import resolve
+from shared.core.solvers import SOLVERS
+from shared.core.stage import StageInput, solution_digest, world_digest
+from shared.core.world import World
+
+__all__ = ["Planner"]
+
+
+class Planner:
+    """Plans stages of one world; keeps one `Model` per set of door beliefs."""
+
+    def __init__(self, world: World, solver: str = "exact", cache: int = 8):
+        if solver not in SOLVERS:
+            raise ValueError(f"unknown solver {solver!r}; use one of {sorted(SOLVERS)}")
+        self.world = world
+        self.digest = world_digest(world)
+        self.solver = solver
+        self._models: OrderedDict[tuple, Model] = OrderedDict()
+        self._cache = cache
+
+    def model(self, beliefs: tuple[tuple[str, int], ...] = ()) -> Model:
+        """The model under these beliefs (the world's own when empty)."""
+        key = tuple(beliefs)
+        m = self._models.get(key)
+        if m is None:
+            m = Model(self.world, {d: p / 1_000_000 for d, p in beliefs})
+            self._models[key] = m
+            if len(self._models) > self._cache:
+                self._models.popitem(last=False)
+        else:
+            self._models.move_to_end(key)
+        return m
+
+    def game(self, stage: StageInput) -> tuple[Model, StageGame | None, frozenset[int]]:
+        if stage.world != self.digest:
+            raise PlanError(f"stage {stage.stage} is for world {stage.world[:12]}, "
+                            f"this planner's world is {self.digest[:12]}")
+        m = self.model(stage.beliefs)
+        try:
+            verts = [m.index[x.vertex] for x in stage.members]
+            visited = {m.index[v] for v in stage.visited}
+            goal = {m.index[v] for v in stage.goal}
+        except KeyError as e:
+            raise PlanError(f"stage {stage.stage} names unknown vertex {e.args[0]!r}") from None
+        unexplored = frozenset(goal - visited)
+        if not stage.members:
+            return m, None, unexplored
+        return m, StageGame(m, verts, [x.position for x in stage.members], unexplored,
+                            stage.energy), unexplored
+
+    def plan(self, stage: StageInput) -> Plan:
+        m, game, unexplored = self.game(stage)
+        robots = tuple(x.robot for x in stage.members)
+        verts = tuple(m.index[x.vertex] for x in stage.members)
+        reachable = bool(unexplored) and bool(
+            (m.dist[np.ix_(verts, sorted(unexplored))] != INF).any())
+        if not reachable or game is None:
+            status = DONE if not unexplored else UNREACHABLE
+            acts = tuple(WAIT for _ in robots)
+            names = tuple(m.ids[u] for u in sorted(unexplored))
+            return self._result(stage, m, verts, robots, acts, None, status, names)
+        try:
+            fn, horizon = resolve(stage.planner)
+        except ValueError as e:
+            raise PlanError(str(e)) from None
+        choice = fn(Context(stage, m, game, verts, unexplored, self.solver, horizon))
+        if choice.stall:
+            acts = self._stall_break(m, verts, unexplored)
+            return self._result(stage, m, verts, robots, acts, None, STALL, ())
+        return self._result(stage, m, verts, robots, choice.actions, choice.cost, OK, ())
+
+    def _stall_break(self, m: Model, verts, unexplored: frozenset[int]) -> tuple[Action, ...]:
+        """The robot nearest an unexplored goal sector takes the first step of its path."""
+        dmin = m.dmin(unexplored)
+        best = min((int(dmin[v]), i) for i, v in enumerate(verts) if dmin[v] not in (INF, 0))
+        i = best[1]
+        v = verts[i]
+        u = min(x for x in unexplored if m.dist[v, x] == best[0])
+        step = m.first_step(v, u)
+        act = next(a for a in m.actions(v) if a.target == step)
+        return tuple(act if k == i else WAIT for k in range(len(verts)))
+
+    def _result(self, stage, m, verts, robots, acts, cost, status, unreachable) -> Plan:
+        labels = tuple(m.label(v, a) for v, a in zip(verts, acts))
+        return Plan(stage, robots, acts, labels, cost, status, unreachable,
+                    solution_digest(stage.digest(), robots, labels))

@@ -1,0 +1,150 @@
+"""The stage input: everything a planner replica needs, as one immutable value.
+
+Its canonical byte encoding is a msgpack array of integers and strings in a fixed
+field order (no maps, no floats), so its sha256 digest is the same on every machine.
+Replicas publish that digest and the digest of their joint solution; equal digests
+prove they solved the same problem and chose the same answer.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from dataclasses import dataclass, field
+
+import msgpack
+
+from shared.core.quant import qpos, qprob, unqpos
+from shared.core.world import Point, World
+
+__all__ = ["Member", "StageInput", "world_digest", "solution_digest", "SCHEMA"]
+
+SCHEMA = 1
+
+
+@dataclass(frozen=True, slots=True)
+class Member:
+    """One robot taking part in a stage: its vertex id and position in micrometres."""
+
+    robot: int
+    vertex: str
+    x_um: int
+    y_um: int
+
+    @property
+    def position(self) -> Point:
+        return Point(unqpos(self.x_um), unqpos(self.y_um))
+
+    @classmethod
+    def at(cls, robot: int, vertex: str, p: Point) -> "Member":
+        return cls(robot, vertex, qpos(p[0]), qpos(p[1]))
+
+
+@dataclass(frozen=True, slots=True)
+class StageInput:
+    """Stage `stage` of epoch `epoch`: members (sorted by id), visited set, goal, beliefs."""
+
+    team: str
+    epoch: int
+    stage: int
+    world: str  # world_digest of the world the members plan in
+    members: tuple[Member, ...]
+    visited: tuple[str, ...]
+    goal: tuple[str, ...]
+    beliefs: tuple[tuple[str, int], ...]  # (door id, open probability in ppm), door order
+    game: str = "team"
+    energy: str = "physical"
+    planner: str = "game"
+    _digest: list = field(default_factory=list, init=False, compare=False, repr=False)
+
+    def __post_init__(self) -> None:
+        ids = [m.robot for m in self.members]
+        if ids != sorted(set(ids)):
+            raise ValueError("members must be sorted by robot id without duplicates")
+
+    def astuple(self) -> list:
+        return [SCHEMA, self.team, self.epoch, self.stage, self.world,
+                [[m.robot, m.vertex, m.x_um, m.y_um] for m in self.members],
+                list(self.visited), list(self.goal), [list(b) for b in self.beliefs],
+                self.game, self.energy, self.planner]
+
+    def encode(self) -> bytes:
+        """Canonical bytes (msgpack array, fixed field order)."""
+        return msgpack.packb(self.astuple(), use_bin_type=True)
+
+    @classmethod
+    def decode(cls, data: bytes) -> "StageInput":
+        """Inverse of `encode`; raises ValueError on anything malformed."""
+        try:
+            t = msgpack.unpackb(data, raw=False, strict_map_key=True)
+        except Exception as e:  # msgpack raises several unrelated types
+            raise ValueError(f"not msgpack: {e}") from None
+        return cls.from_tuple(t)
+
+    @classmethod
+    def from_tuple(cls, t) -> "StageInput":
+        if not isinstance(t, list) or len(t) != 12 or not _is_int(t[0]) or t[0] != SCHEMA:
+            raise ValueError("not a stage input of schema %d" % SCHEMA)
+        _, team, epoch, stage, world, members, visited, goal, beliefs, game, energy, planner = t
+        _check(isinstance(team, str) and isinstance(world, str), "team/world")
+        _check(_is_int(epoch) and _is_int(stage) and epoch >= 0 and stage >= 0, "epoch/stage")
+        _check(isinstance(members, list) and all(
+            isinstance(m, list) and len(m) == 4 and _is_int(m[0]) and isinstance(m[1], str)
+            and _is_int(m[2]) and _is_int(m[3]) for m in members), "members")
+        _check(isinstance(visited, list) and all(isinstance(v, str) for v in visited), "visited")
+        _check(isinstance(goal, list) and all(isinstance(v, str) for v in goal), "goal")
+        _check(isinstance(beliefs, list) and all(
+            isinstance(b, list) and len(b) == 2 and isinstance(b[0], str) and _is_int(b[1])
+            and 0 <= b[1] <= 1_000_000 for b in beliefs), "beliefs")
+        _check(all(isinstance(x, str) for x in (game, energy, planner)), "game/energy/planner")
+        return cls(team, epoch, stage, world, tuple(Member(*m) for m in members),
+                   tuple(visited), tuple(goal), tuple((b[0], b[1]) for b in beliefs),
+                   game, energy, planner)
+
+    def digest(self) -> str:
+        """sha256 hex of the canonical encoding."""
+        if not self._digest:
+            self._digest.append(hashlib.sha256(self.encode()).hexdigest())
+        return self._digest[0]
+
+    @classmethod
+    def initial(cls, world: World, team: str = "default", robots=None, **kw) -> "StageInput":
+        """Stage 1 of a world: its robots at their starts, M_V = their start sectors."""
+        starts = [r for r in world.robots if robots is None or r.id in robots]
+        members = tuple(Member.at(r.id, r.sector, r.position) for r in starts)
+        order = [s.id for s in world.sectors]
+        visited = tuple(sorted({r.sector for r in starts} & set(world.goal), key=order.index))
+        return cls(team=team, epoch=kw.pop("epoch", 0), stage=kw.pop("stage", 1),
+                   world=world_digest(world), members=members, visited=visited,
+                   goal=tuple(world.goal), beliefs=default_beliefs(world), **kw)
+
+
+def default_beliefs(world: World) -> tuple[tuple[str, int], ...]:
+    return tuple((d.id, qprob(d.open_probability)) for d in world.doors)
+
+
+def world_digest(world: World) -> str:
+    """sha256 hex of a world's planning content (geometry, graph, parameters)."""
+    p = world.params
+    t = [SCHEMA,
+         [[s.id, qpos(s.xmin), qpos(s.ymin), qpos(s.xmax), qpos(s.ymax), qprob(s.clutter)]
+          for s in world.sectors],
+         [[d.id, qpos(d.cx), qpos(d.cy), qpos(d.radius), qprob(d.open_probability), list(d.sectors)]
+          for d in world.doors],
+         [list(ln) for ln in world.links], list(world.goal),
+         [qprob(p.a), qprob(p.reward), qpos(p.robot_diameter), qpos(p.portal_clearance)]]
+    return hashlib.sha256(msgpack.packb(t, use_bin_type=True)).hexdigest()
+
+
+def solution_digest(stage_digest: str, robots: tuple[int, ...], labels: tuple[str, ...]) -> str:
+    """sha256 hex binding a joint action (robot ids and action labels) to its stage input."""
+    data = msgpack.packb([stage_digest, list(robots), list(labels)], use_bin_type=True)
+    return hashlib.sha256(data).hexdigest()
+
+
+def _is_int(x) -> bool:
+    return isinstance(x, int) and not isinstance(x, bool)
+
+
+def _check(ok: bool, what: str) -> None:
+    if not ok:
+        raise ValueError(f"malformed stage input field {what}")

@@ -1,0 +1,254 @@
+"""A seeded office generator: corridors with rooms on both sides, as `World` values.
+
+Layout (metres, y up). An office is a stack of `blocks`; each block is a row of south
+rooms, a corridor 2 m wide split into corridor parts (one per room column, linked
+sector-to-sector, traversed by GoTo) and a row of north rooms. Every room has a door onto
+its corridor part; some rooms have a second door to the next room of their row. A west
+spine (a vertical corridor split into one part per block) joins the corridors of all
+blocks; offices of several blocks get an east spine too, so the corridors form loops.
+Some doors are rarely open (low open probability), rooms carry random clutter, and the
+goal is every sector.
+
+Everything random comes from one `random.Random(seed)`: the same arguments give the
+same world, on every machine. `to_json` writes the world-file format that
+`shared.core.worldfile.parse_world` reads.
+"""
+
+from __future__ import annotations
+
+import math
+import random
+from typing import Any
+
+from shared.core.world import Door, Params, Point, RobotStart, Sector, World
+
+__all__ = ["generate", "to_json", "rooms_for_vertices", "vertex_count"]
+
+_ROOM_W = 4.0  # room (and corridor part) width along the corridor
+_ROOM_H = 3.0  # room depth
+_CORR_H = 2.0  # corridor width
+_SPINE_W = 2.0  # spine (cross corridor) width
+_BLOCK_H = 2 * _ROOM_H + _CORR_H
+
+
+def generate(rooms: int, seed: int, robots: int = 3, *, columns: int | None = None,
+             same_sector: bool = False, second_door: float = 0.3, low_open: float = 0.1,
+             clutter: float = 0.8, symmetric: bool = False, door_radius: float = 0.5,
+             a: float = 3.0, reward: float = 20.0, robot_diameter: float = 0.55,
+             name: str | None = None, back_door: float = 0.0) -> World:
+    """A random office with `rooms` rooms and `robots` robots, fixed by `seed`.
+
+    Parameters
+    ----------
+    rooms: number of rooms (>= 1); corridors, spines and doors follow from it.
+    robots: number of robots (ids 1..robots). They start at the centres of distinct
+        sectors (rooms and corridor parts in random order; once every sector holds one,
+        further robots share sectors on a grid of robot-sized cells), or all in one room
+        when `same_sector` (robots beyond its capacity fill the nearest sectors).
+    columns: room columns per corridor side; by default at most 12, so large offices get
+        several parallel corridors joined by the spines.
+    second_door: probability that a room has a door to its east neighbour in its row.
+    low_open: probability that a door's open probability is low (0.2 or 0.3).
+    clutter: room clutter is drawn from {0, 0.1, ..., clutter}; corridors have none.
+    back_door: probability that a north room has a door into the south room of the next
+        corridor block behind it (rooms with three doors, shortcuts between corridors).
+    symmetric: a mirror-symmetric office (north rooms mirror south rooms about each
+        corridor's axis; one clutter value, doors at the rooms' middles, no second doors,
+        every door open), which makes many exact cost ties.
+    """
+    if rooms < 1:
+        raise ValueError("an office needs at least one room")
+    if robots < 0:
+        raise ValueError("the number of robots cannot be negative")
+    rng = random.Random(seed)
+    cols = columns or min(12, max(1, math.ceil(rooms / 2)))
+    blocks = math.ceil(rooms / (2 * cols))
+    east = blocks > 1
+    x0 = _SPINE_W
+    width = x0 + cols * _ROOM_W + (_SPINE_W if east else 0.0)
+    height = blocks * _BLOCK_H
+    r = door_radius
+    sectors: list[Sector] = []
+    doors: list[Door] = []
+    links: list[tuple[str, str]] = []
+    sym_clutter = round(rng.randint(0, int(round(clutter * 10))) / 10, 1) if symmetric else 0.0
+
+    def sector(kind: str, rect: tuple[float, float, float, float], c: float) -> Sector:
+        sid = f"s{len(sectors) + 1}"
+        prefix = "R" if kind == "room" else "C"
+        s = Sector(sid, f"{prefix}{len(sectors) + 1}", kind, *rect, c)
+        sectors.append(s)
+        return s
+
+    def door(a_: Sector, b_: Sector, centre: Point) -> None:
+        if symmetric:
+            o = 1.0
+        elif rng.random() < low_open:
+            o = rng.choice((0.2, 0.3))
+        else:
+            o = rng.choice((1.0, 1.0, 1.0, 0.9))
+        k = len(doors) + 1
+        doors.append(Door(f"d{k}", f"D{k}", centre.x, centre.y, r, o, (a_.id, b_.id)))
+
+    def along(lo: float, hi: float) -> float:
+        # a door centre on a wall [lo, hi], at least 1.2 m from its ends (0.1 m grid)
+        if symmetric:
+            return (lo + hi) / 2.0
+        n = int(round((hi - lo - 2.4) * 10))
+        return round(lo + 1.2 + rng.randint(0, max(0, n)) / 10.0, 6)
+
+    made = 0
+    north_rows: list[list[Sector | None]] = []
+    south_rows: list[list[Sector | None]] = []
+    spine_w: list[Sector] = []
+    spine_e: list[Sector] = []
+    for b in range(blocks):
+        yb = b * _BLOCK_H
+        yc = yb + _ROOM_H  # corridor's south wall
+        spine_w.append(sector("corridor", (0.0, yb, x0, yb + _BLOCK_H), 0.0))
+        parts = [sector("corridor", (x0 + k * _ROOM_W, yc, x0 + (k + 1) * _ROOM_W, yc + _CORR_H), 0.0)
+                 for k in range(cols)]
+        links.append((spine_w[-1].id, parts[0].id))
+        links += [(p.id, q.id) for p, q in zip(parts, parts[1:])]
+        if east:
+            spine_e.append(sector("corridor", (width - _SPINE_W, yb, width, yb + _BLOCK_H), 0.0))
+            links.append((parts[-1].id, spine_e[-1].id))
+        for side in ("south", "north"):
+            row: list[Sector | None] = []
+            for k in range(cols):
+                if made >= rooms:
+                    row.append(None)
+                    continue
+                made += 1
+                xa, xb = x0 + k * _ROOM_W, x0 + (k + 1) * _ROOM_W
+                rect = ((xa, yb, xb, yc) if side == "south"
+                        else (xa, yc + _CORR_H, xb, yb + _BLOCK_H))
+                c = sym_clutter if symmetric else round(
+                    rng.randint(0, int(round(clutter * 10))) / 10, 1)
+                room = sector("room", rect, c)
+                row.append(room)
+                wall_y = yc if side == "south" else yc + _CORR_H
+                door(room, parts[k], Point(along(xa, xb), wall_y))
+            (south_rows if side == "south" else north_rows).append(row)
+            if not symmetric:
+                for k in range(cols - 1):
+                    left, right = row[k], row[k + 1]
+                    if left is None or right is None or rng.random() >= second_door:
+                        continue
+                    # on the shared vertical wall, clear of its ends (0.1 m grid)
+                    lo, hi = left.ymin + r + 0.1, left.ymax - r - 0.1
+                    y = lo + rng.randint(0, max(0, int(round((hi - lo) * 10)))) / 10.0
+                    door(left, right, Point(left.xmax, round(y, 6)))
+    if back_door > 0.0 and not symmetric:
+        for north, south in zip(north_rows, south_rows[1:]):
+            for a_, b_ in zip(north, south):
+                if a_ is None or b_ is None or rng.random() >= back_door:
+                    continue
+                door(a_, b_, Point(along(a_.xmin, a_.xmax), a_.ymax))
+    links += [(p.id, q.id) for p, q in zip(spine_w, spine_w[1:])]
+    links += [(p.id, q.id) for p, q in zip(spine_e, spine_e[1:])]
+    starts = _place(rng, sectors, doors, links, robots, same_sector, robot_diameter)
+    params = Params(a=a, reward=reward, robot_diameter=robot_diameter, portal_clearance=0.5)
+    return World(name=name or f"office-{rooms}r-s{seed}", width=width, height=height,
+                 sectors=tuple(sectors), doors=tuple(doors), links=tuple(links),
+                 robots=tuple(starts), goal=tuple(s.id for s in sectors), params=params,
+                 description=f"generated office: {rooms} rooms, {blocks} corridor(s) of "
+                             f"{cols} parts, seed {seed}")
+
+
+def _place(rng: random.Random, sectors: list[Sector], doors: list[Door],
+           links: list[tuple[str, str]], n: int, same: bool, diameter: float) -> list[RobotStart]:
+    if n == 0:
+        return []
+    if same:
+        # fill one room, then the sectors nearest to it (breadth first over doors and links)
+        first = rng.choice([s for s in sectors if s.kind == "room"])
+        nbr: dict[str, list[str]] = {s.id: [] for s in sectors}
+        for x, y in [d.sectors for d in doors] + list(links):
+            nbr[x].append(y)
+            nbr[y].append(x)
+        by_id = {s.id: s for s in sectors}
+        order, seen = [first], {first.id}
+        for s in order:
+            for t in sorted(set(nbr[s.id]) - seen, key=[x.id for x in sectors].index):
+                seen.add(t)
+                order.append(by_id[t])
+        order += [s for s in sectors if s.id not in seen]
+        slots = [(s, p) for s in order for p in _slots(s, doors, diameter)]
+        if n > len(slots):
+            raise ValueError(f"{n} robots do not fit in the office")
+        return [RobotStart(i + 1, s.id, p) for i, (s, p) in enumerate(slots[:n])]
+    order = list(sectors)
+    rng.shuffle(order)
+    used: dict[str, list[Point]] = {}
+    out = []
+    for i in range(n):
+        k = i % len(order)
+        s = order[k]
+        if s.id not in used:
+            used[s.id] = _slots(s, doors, diameter)
+        if not used[s.id]:  # the sector is full: use the next one with room to spare
+            s = next(t for t in order[k + 1:] + order[:k]
+                     if used.setdefault(t.id, _slots(t, doors, diameter)))
+        out.append(RobotStart(i + 1, s.id, used[s.id].pop(0)))
+    return out
+
+
+def _slots(s: Sector, doors: list[Door], diameter: float) -> list[Point]:
+    """Start points in s, the centre first: a grid of robot-sized cells clear of doors."""
+    step = diameter + 0.05
+    c = s.centre
+    rad = diameter / 2 + 0.01
+    kx = int((s.xmax - s.xmin) / 2 / step) + 1
+    ky = int((s.ymax - s.ymin) / 2 / step) + 1
+    near = [d for d in doors if s.id in d.sectors]
+    pts = []
+    for i in range(-kx, kx + 1):
+        for j in range(-ky, ky + 1):
+            p = Point(round(c.x + i * step, 6), round(c.y + j * step, 6))
+            if not s.contains(p, -rad):
+                continue
+            if any(math.hypot(p.x - d.cx, p.y - d.cy) <= d.radius + rad for d in near):
+                continue
+            pts.append((i * i + j * j, i, j, p))
+    return [p for *_, p in sorted(pts)]
+
+
+def vertex_count(world: World) -> int:
+    """Sectors plus doors: the number of vertices of the world's graph."""
+    return len(world.sectors) + len(world.doors)
+
+
+def rooms_for_vertices(vertices: int) -> int:
+    """About how many rooms give an office of `vertices` vertices (default options)."""
+    # per room: the room, its corridor door, its corridor part (1/2), 0.3 second doors;
+    # plus a spine part or two per corridor
+    return max(1, round(vertices / 2.83))
+
+
+def to_json(world: World) -> dict[str, Any]:
+    """The world as a world-file document (format nashteam-world, version 1)."""
+    p = world.params
+    radius = {d.radius for d in world.doors}
+    door_radius = radius.pop() if len(radius) == 1 else 0.5
+    all_goal = tuple(world.goal) == tuple(s.id for s in world.sectors)
+    doc: dict[str, Any] = {
+        "format": "nashteam-world",
+        "version": 1,
+        "name": world.name,
+        "description": world.description,
+        "workspace": {"width": world.width, "height": world.height},
+        "parameters": {"a": p.a, "R": p.reward, "door_radius": door_radius,
+                       "robot_diameter": p.robot_diameter, "portal_clearance": p.portal_clearance},
+        "sectors": [{"id": s.id, "name": s.name, "kind": s.kind,
+                     "rect": [s.xmin, s.ymin, s.xmax, s.ymax], "clutter": s.clutter}
+                    for s in world.sectors],
+        "doors": [{"id": d.id, "name": d.name, "centre": [d.cx, d.cy], "radius": d.radius,
+                   "open_probability": d.open_probability, "sectors": list(d.sectors)}
+                  for d in world.doors],
+        "links": [list(ln) for ln in world.links],
+        "robots": [{"id": rb.id, "start": rb.sector, "position": [rb.position.x, rb.position.y]}
+                   for rb in world.robots],
+        "goal": "all" if all_goal else list(world.goal),
+    }
+    return doc

@@ -1,0 +1,225 @@
+"""A whole team as separate OS processes over Zenoh on loopback (`nashteam run`).
+
+worldsim, the coordinator and one agent per robot are started as children (each in its
+own process group, explicit 127.0.0.1 endpoints, multicast off), supervised until the
+coordinator ends the run, and stopped SIGINT -> SIGTERM -> SIGKILL. Everything lands in
+a run folder: each child's log, the stage log, the coordinator's summary and every
+agent status seen on the wire (statuses.jsonl), a recording of every sample under
+nashteam/<team>/** (run.rec, see shared.wire.recording) and the reports made from them
+(shared.tools.report: operators.md/.csv, summary.md/.json-like report.json, trajectories.png).
+At the end the operator table is printed in the paper's notation with the summary.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+import threading
+import time
+from contextlib import ExitStack, contextmanager
+from dataclasses import dataclass
+from pathlib import Path
+
+from shared.wire import keys
+from shared.wire.messages import DecodeError, Status, decode
+from shared.wire.recording import Header, Recorder, Writer
+from shared.wire.supervise import Supervisor, free_ports, python_cmd
+from shared.wire.transport import ZenohArgs, open_session
+from shared.core.world import World
+
+__all__ = ["TeamRun", "run_team", "operator_table", "sequences", "odometry"]
+
+
+@dataclass(frozen=True, slots=True)
+class TeamRun:
+    """One `nashteam run`: what to start and where its results go."""
+
+    world_arg: str  # as given: a bundled name or a path, passed on to the children
+    world: World
+    robots: tuple[int, ...]
+    run_dir: Path
+    team: str = "default"
+    seed: int = 0
+    rtf: float | None = None  # None: lockstep
+    timeout: float = 300.0
+    quiet: bool = False
+    record: bool = True
+    report: bool = True
+
+
+def run_team(cfg: TeamRun) -> int:
+    """Start, supervise and stop the team; write the run folder. Exit 0 complete, 3
+    unreachable, 1 otherwise."""
+    cfg.run_dir.mkdir(parents=True, exist_ok=True)
+    print(f"run folder: {cfg.run_dir}", flush=True)
+    ep = [f"tcp/127.0.0.1:{p}" for p in free_ports(3 + len(cfg.robots))]
+    progress = _Progress(list(cfg.robots), quiet=cfg.quiet)
+    t0 = time.monotonic()
+    with Supervisor(log_dir=cfg.run_dir / "logs", on_line=progress.line) as sup:
+        co = _start_sim(sup, cfg, ep)
+        with _observer(cfg, ep):
+            for i, rid in enumerate(cfg.robots):
+                sup.start(f"agent-{rid}", python_cmd(
+                    "agent", "--id", str(rid), "--world", cfg.world_arg, "--listen", ep[3 + i],
+                    "--connect", ep[0], "--connect", ep[1], "--team", cfg.team))
+            for rid in cfg.robots:
+                sup.get(f"agent-{rid}").wait_ready(30)
+            _supervise(sup, co, cfg, t0 + cfg.timeout)
+            time.sleep(0.2)  # last statuses (agents report their end) reach the recorder
+        codes = sup.stop_all()
+    return _finish(cfg, time.monotonic() - t0, codes)
+
+
+def _start_sim(sup: Supervisor, cfg: TeamRun, ep: list[str]):
+    n, team = str(len(cfg.robots)), ["--team", cfg.team]
+    timing = ["--rtf", str(cfg.rtf)] if cfg.rtf is not None else ["--lockstep"]
+    sup.start("worldsim", python_cmd("worldsim", "--world", cfg.world_arg, "--seed",
+                                     str(cfg.seed), "--robots", n, *timing,
+                                     "--listen", ep[0], *team)).wait_ready(30)
+    co = sup.start("coordinator", python_cmd(
+        "coordinator", "--world", cfg.world_arg, "--robots", n, "--listen", ep[1],
+        "--connect", ep[0], "--log", str(cfg.run_dir / "stages.log"),
+        "--summary", str(cfg.run_dir / "summary.json"), *team))
+    co.wait_ready(30)
+    return co
+
+
+@contextmanager
+def _observer(cfg: TeamRun, ep: list[str]):
+    """The launcher's own session: statuses.jsonl and, unless turned off, run.rec."""
+    with open_session(ZenohArgs(team=cfg.team, listen=(ep[2],), connect=(ep[0], ep[1]))) as obs, \
+            open(cfg.run_dir / "statuses.jsonl", "w", encoding="utf-8") as out, \
+            ExitStack() as stack:
+        if cfg.record:
+            writer = stack.enter_context(Writer(cfg.run_dir / "run.rec", Header(
+                team=cfg.team, keyexpr=keys.team_all(cfg.team), started_ns=time.time_ns(),
+                world=cfg.world_arg, meta={"robots": list(cfg.robots), "seed": cfg.seed})))
+            recorder = Recorder(obs, writer, keys.team_all(cfg.team), cfg.team,
+                                poll_s=0.5).start()
+            stack.callback(recorder.close)
+        lock = threading.Lock()
+
+        def on_status(sample) -> None:
+            try:
+                st = decode(sample.payload.to_bytes(), Status)
+            except DecodeError:
+                return
+            with lock:
+                out.write(json.dumps({"robot": st.robot, "epoch": st.epoch, "stage": st.stage,
+                                      "vertex": st.vertex, "action": st.action,
+                                      "input": st.input_digest, "solution": st.solution_digest,
+                                      "mode": st.mode, "distance": st.distance,
+                                      "energy": st.energy, "plan_ms": st.plan_ms}) + "\n")
+
+        obs.declare_subscriber(keys.all_status(cfg.team), on_status)
+        yield obs
+
+
+def _supervise(sup: Supervisor, co, cfg: TeamRun, deadline: float) -> None:
+    """Wait for the coordinator to end the run; report a child that died before that."""
+    ended = lambda: any(x.startswith("END") for x in co.lines)  # noqa: E731
+    while co.alive() and time.monotonic() < deadline:
+        # agents leave on their own once the run has ended; before that, any exit is news
+        dead = [c.name for c in sup.children if c is not co and not c.alive()
+                and (c.proc.returncode != 0 or not ended())]
+        if dead:
+            print(f"error: {', '.join(dead)} exited unexpectedly; see {cfg.run_dir / 'logs'}",
+                  file=sys.stderr)
+            return
+        time.sleep(0.05)
+    if co.alive():
+        print(f"error: the run did not end within {cfg.timeout:.0f} s", file=sys.stderr)
+
+
+def _finish(cfg: TeamRun, wall: float, codes: dict[str, int]) -> int:
+    run_dir, robots = cfg.run_dir, list(cfg.robots)
+    summary = _read_json(run_dir / "summary.json")
+    seqs = sequences(run_dir / "statuses.jsonl", robots)
+    print(operator_table(seqs, robots))
+    print(_summary_text(summary, wall, codes, odometry(run_dir / "statuses.jsonl")))
+    (run_dir / "operators.json").write_text(json.dumps({str(r): seqs[r] for r in robots}, indent=1))
+    if cfg.report:
+        from shared.tools.report import load_run_dir, write_reports
+
+        try:
+            written, notes = write_reports(load_run_dir(run_dir, world=cfg.world), run_dir)
+            for note in notes:
+                print(f"report: {note}", file=sys.stderr)
+            print("reports: " + ", ".join(p.name for p in written), flush=True)
+        except Exception as e:  # a report must never turn a good run into a failed one
+            print(f"report: could not be written: {type(e).__name__}: {e}", file=sys.stderr)
+    return {"complete": 0, "unreachable": 3}.get(summary.get("status"), 1)
+
+
+def sequences(statuses: Path, robots: list[int]) -> dict[int, list[str]]:
+    """Each robot's operators from the statuses recorded in a run folder's
+    statuses.jsonl (`shared.tools.report.sequences` on its lines)."""
+    from shared.tools.report import sequences as from_statuses
+
+    lines = statuses.read_text(encoding="utf-8").splitlines()
+    return from_statuses([json.loads(x) for x in lines], robots)
+
+
+def operator_table(seqs: dict[int, list[str]], robots: list[int]) -> str:
+    head = ["k"] + [f"Robot {r}" for r in robots]
+    depth = max((len(s) for s in seqs.values()), default=0)
+    rows = [[str(k + 1)] + [seqs[r][k] if k < len(seqs[r]) else "" for r in robots]
+            for k in range(depth)]
+    widths = [max(len(x) for x in col) for col in zip(head, *rows)]
+    fmt = "  ".join(f"{{:<{w}}}" for w in widths)
+    return "\n".join([fmt.format(*head)] + [fmt.format(*r) for r in rows])
+
+
+def odometry(statuses: Path) -> dict[int, dict]:
+    """Each robot's last reported distance and energy (running totals)."""
+    out: dict[int, dict] = {}
+    for line in statuses.read_text(encoding="utf-8").splitlines():
+        d = json.loads(line)
+        out[d["robot"]] = {"distance": d.get("distance", 0.0), "energy": d.get("energy", 0.0)}
+    return out
+
+
+def _summary_text(s: dict, wall: float, codes: dict[str, int], odo: dict[int, dict]) -> str:
+    lines = [f"status: {s.get('status', 'unknown')}"
+             + (f" (unreachable: {', '.join(s['unreachable'])})" if s.get("unreachable") else ""),
+             f"stages: {s.get('stages', '?')}, simulated time {s.get('sim_time', 0.0):.1f} s, "
+             f"wall time {wall:.1f} s"]
+    for r, d in sorted(odo.items()):
+        lines.append(f"robot {r}: distance {d.get('distance', 0.0):.2f} m, "
+                     f"energy {d.get('energy', 0.0):.2f}")
+    if s.get("disagreements"):
+        lines.append(f"DIGEST DISAGREEMENTS: {len(s['disagreements'])}")
+    bad = {k: v for k, v in codes.items() if v != 0}
+    if bad:
+        lines.append("exit codes: " + ", ".join(f"{k}={v}" for k, v in bad.items()))
+    return "\n".join(lines)
+
+
+def _read_json(p: Path) -> dict:
+    try:
+        return json.loads(p.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return {}
+
+
+class _Progress:
+    """Turns children's STAGE/ACT/END lines into one progress line per stage."""
+
+    def __init__(self, robots: list[int], quiet: bool):
+        self.quiet = quiet
+        self.actions = {r: "" for r in robots}
+        self._lock = threading.Lock()
+
+    def line(self, name: str, line: str) -> None:
+        if self.quiet:
+            return
+        with self._lock:
+            if name == "coordinator" and (line.startswith("STAGE") or line.startswith("END")):
+                acts = "  ".join(f"{r}:{a or '-'}" for r, a in self.actions.items())
+                print(f"{line}   [{acts}]", flush=True)
+            elif line.startswith("ACT "):
+                f = dict(x.split("=", 1) for x in line.split()[1:] if "=" in x)
+                if f.get("robot", "").isdigit():
+                    self.actions[int(f["robot"])] = f.get("action", "")
+            elif "Traceback" in line or line.startswith("error"):
+                print(f"[{name}] {line}", file=sys.stderr, flush=True)

@@ -1,0 +1,303 @@
+"""Every message on the wire: one frozen dataclass each, msgpack-encoded, validated on decode.
+
+Each message is a msgpack map with `v` (schema version), `kind` and `sender`, plus its
+own fields; `stage`/`epoch` where it has one. `decode(data, Kind)` returns the message
+or raises `DecodeError` for anything malformed (wrong bytes, schema, kind, types or
+ranges); receivers drop such samples and count them (`DropCounter`).
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+from collections import Counter
+from dataclasses import MISSING, asdict, dataclass, fields
+from typing import Any, ClassVar, TypeVar, get_type_hints
+
+import msgpack
+
+__all__ = [
+    "SCHEMA", "DecodeError", "Message", "Pose", "Scan", "Cmd", "DoorState", "Control",
+    "Stage", "End", "Status", "Event", "encode", "decode", "DropCounter",
+]
+
+SCHEMA = 1
+_MAX_BYTES = 1 << 20
+
+
+class DecodeError(ValueError):
+    """A payload that is not a valid message of the expected kind."""
+
+
+@dataclass(frozen=True, slots=True)
+class Message:
+    KIND: ClassVar[str] = ""
+    sender: str
+
+    def validate(self) -> None:
+        """Range checks beyond types; raise DecodeError."""
+
+
+T = TypeVar("T", bound=Message)
+
+
+@dataclass(frozen=True, slots=True)
+class Pose(Message):
+    """worldsim -> all: a robot's pose and vertex at simulated time t."""
+
+    KIND: ClassVar[str] = "pose"
+    robot: int
+    t: float
+    tick: int
+    x: float
+    y: float
+    theta: float
+    vertex: str
+    vel: float = 0.0
+    omega: float = 0.0
+
+    def validate(self) -> None:
+        _positive_id(self.robot)
+        _nonneg(self.tick, "tick")
+
+
+@dataclass(frozen=True, slots=True)
+class Scan(Message):
+    """worldsim -> agent: 8 ranges (m, counter-clockwise from the heading) at tick."""
+
+    KIND: ClassVar[str] = "scan"
+    robot: int
+    t: float
+    tick: int
+    ranges: tuple[float, ...]
+    x: float
+    y: float
+    theta: float
+    vertex: str
+    epoch: int = 0  # the newest (epoch, stage) of the cmds that produced this tick
+    stage: int = 0
+
+    def validate(self) -> None:
+        _positive_id(self.robot)
+        _nonneg(self.tick, "tick")
+        if len(self.ranges) != 8 or any(r < 0 for r in self.ranges):
+            raise DecodeError("ranges must be 8 non-negative numbers")
+
+
+@dataclass(frozen=True, slots=True)
+class Cmd(Message):
+    """agent -> worldsim: velocity set-point (vel m/s, omega rad/s) answering the scan of `tick`."""
+
+    KIND: ClassVar[str] = "cmd"
+    robot: int
+    tick: int
+    vel: float
+    omega: float
+    epoch: int = 0  # the stage the agent acted under
+    stage: int = 0
+
+    def validate(self) -> None:
+        _positive_id(self.robot)
+        _nonneg(self.tick, "tick")
+        if self.sender != str(self.robot):
+            raise DecodeError("a cmd must be sent by its robot")
+
+
+@dataclass(frozen=True, slots=True)
+class DoorState(Message):
+    """worldsim -> all: a door's true state."""
+
+    KIND: ClassVar[str] = "door"
+    door: str
+    open: bool
+    t: float
+
+
+@dataclass(frozen=True, slots=True)
+class Control(Message):
+    """operator -> worldsim: `door` (door, open), `pause`, `resume`."""
+
+    KIND: ClassVar[str] = "control"
+    verb: str
+    door: str = ""
+    open: bool = True
+
+    def validate(self) -> None:
+        if self.verb not in ("door", "pause", "resume"):
+            raise DecodeError(f"unknown control verb {self.verb!r}")
+
+
+@dataclass(frozen=True, slots=True)
+class Stage(Message):
+    """coordinator -> all: stage input of (epoch, stage), whole (shared.core.stage encoding)."""
+
+    KIND: ClassVar[str] = "stage"
+    epoch: int
+    stage: int
+    reason: str
+    input: bytes
+    tick: int = 0
+
+    def validate(self) -> None:
+        _nonneg(self.epoch, "epoch")
+        _nonneg(self.stage, "stage")
+
+
+@dataclass(frozen=True, slots=True)
+class End(Message):
+    """coordinator -> all: the run is over."""
+
+    KIND: ClassVar[str] = "end"
+    epoch: int
+    stage: int
+    status: str
+    visited: tuple[str, ...]
+    unreachable: tuple[str, ...]
+
+
+@dataclass(frozen=True, slots=True)
+class Status(Message):
+    """agent -> all: what a replica solved and what its robot does."""
+
+    KIND: ClassVar[str] = "status"
+    robot: int
+    epoch: int
+    stage: int
+    vertex: str
+    action: str
+    input_digest: str
+    solution_digest: str
+    visited: tuple[str, ...]
+    mode: str = "run"
+    distance: float = 0.0
+    energy: float = 0.0
+    plan_ms: float = 0.0
+
+    def validate(self) -> None:
+        _positive_id(self.robot)
+        if self.sender != str(self.robot):
+            raise DecodeError("a status must be sent by its robot")
+
+
+@dataclass(frozen=True, slots=True)
+class Event(Message):
+    """agent -> coordinator: `done`, `failed` or `vertex` (moved otherwise) during a stage."""
+
+    KIND: ClassVar[str] = "event"
+    robot: int
+    epoch: int
+    stage: int
+    event: str
+    vertex: str
+    x_um: int
+    y_um: int
+    reason: str = ""
+    door: str = ""
+
+    def validate(self) -> None:
+        _positive_id(self.robot)
+        if self.sender != str(self.robot):
+            raise DecodeError("an event must be sent by its robot")
+        if self.event not in ("done", "failed", "vertex"):
+            raise DecodeError(f"unknown event {self.event!r}")
+
+
+def encode(msg: Message) -> bytes:
+    d = {"v": SCHEMA, "kind": msg.KIND}
+    for f in fields(msg):
+        val = getattr(msg, f.name)
+        d[f.name] = list(val) if isinstance(val, tuple) else val
+    return msgpack.packb(d, use_bin_type=True)
+
+
+_HINTS: dict[type, dict[str, Any]] = {}
+
+
+def decode(data: bytes, kind: type[T]) -> T:
+    """The message of type `kind` in data; DecodeError if it is anything else."""
+    if not isinstance(data, (bytes, bytearray, memoryview)) or len(data) > _MAX_BYTES:
+        raise DecodeError("payload is not bytes or too large")
+    try:
+        d = msgpack.unpackb(bytes(data), raw=False, strict_map_key=True)
+    except Exception as e:  # msgpack raises many types for garbage
+        raise DecodeError(f"not msgpack ({type(e).__name__})") from None
+    if not isinstance(d, dict):
+        raise DecodeError("not a map")
+    if d.get("v") != SCHEMA:
+        raise DecodeError(f"schema version {d.get('v')!r}, expected {SCHEMA}")
+    if d.get("kind") != kind.KIND:
+        raise DecodeError(f"kind {d.get('kind')!r}, expected {kind.KIND!r}")
+    hints = _HINTS.get(kind)
+    if hints is None:
+        hints = _HINTS[kind] = get_type_hints(kind)
+    args = {}
+    for f in fields(kind):
+        if f.name not in d:
+            if f.default is not MISSING:
+                continue
+            raise DecodeError(f"missing field {f.name!r}")
+        args[f.name] = _coerce(d[f.name], hints[f.name], f.name)
+    extra = set(d) - {f.name for f in fields(kind)} - {"v", "kind"}
+    if extra:
+        raise DecodeError(f"unknown fields {sorted(extra)}")
+    msg = kind(**args)
+    msg.validate()
+    return msg
+
+
+def _coerce(x: Any, t: Any, name: str) -> Any:
+    if t is bool:
+        if isinstance(x, bool):
+            return x
+    elif t is int:
+        if isinstance(x, int) and not isinstance(x, bool) and -(2**62) < x < 2**62:
+            return x
+    elif t is float:
+        if isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x):
+            return float(x)
+    elif t is str:
+        if isinstance(x, str) and len(x) <= 4096:
+            return x
+    elif t is bytes:
+        if isinstance(x, bytes):
+            return x
+    elif getattr(t, "__origin__", None) is tuple:
+        inner = t.__args__[0]
+        if isinstance(x, list) and len(x) <= 100_000:
+            return tuple(_coerce(e, inner, name) for e in x)
+    raise DecodeError(f"field {name!r} has the wrong type")
+
+
+def _positive_id(r: int) -> None:
+    if not 1 <= r <= 1_000_000:
+        raise DecodeError(f"robot id {r} out of range")
+
+
+def _nonneg(x: int, what: str) -> None:
+    if x < 0:
+        raise DecodeError(f"{what} is negative")
+
+
+class DropCounter:
+    """Counts dropped samples by key kind and reason (thread-safe); shown by `inspect`."""
+
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self._counts: Counter[str] = Counter()
+
+    def drop(self, what: str) -> None:
+        with self._lock:
+            self._counts[what] += 1
+
+    def snapshot(self) -> dict[str, int]:
+        with self._lock:
+            return dict(self._counts)
+
+    @property
+    def total(self) -> int:
+        with self._lock:
+            return sum(self._counts.values())
+
+
+def as_dict(msg: Message) -> dict:
+    return asdict(msg)
