@@ -19,6 +19,9 @@ How an operator drives (see `agent.behaviours` for the behaviours and profiles):
   aligned with it. Goal seeking pursues the planned legs (turning in place first when
   the heading error is large), so a free drive is the planner's straight line.
 - Avoidance and wall following react to obstacles the map does not explain.
+- Wait with a parking spot (agent.parking) drives there (state stays "idle", nothing
+  finishes) and stops; robots that left the team (`bodies`) are obstacles the planned
+  path keeps clear of, as far as the known walls are.
 - Done the first tick `vertex == target`; failed "timeout" when the remaining path
   length has not dropped by 0.05 m for `progress_timeout` s; failed "door closed" when
   the front rays see an obstacle on the gap of the operator's door within 1.3 m.
@@ -58,6 +61,8 @@ _CLOSED_REACH = 1.3  # m from the door centre within which a closed door is judg
 _CLOSED_ON_GAP = 0.08  # m: a hit this near the gap segment is on the door
 _CLOSED_TICKS = 2  # consecutive ticks that confirm a closed door
 _LATTICE = 0.1  # m
+_BODY_MARGIN = 0.1  # m beyond a robot diameter kept from a body's centre
+_PARKED = 0.06  # m from its spot at which a parking robot stops
 
 
 @dataclass(frozen=True)
@@ -213,6 +218,7 @@ class Controller:
         self.radius = world.params.robot_diameter / 2.0
         self.walls = map_walls(world)
         self._doors = tuple(self._door_geom(model, j) for j in range(len(world.doors)))
+        self._bodies: tuple[tuple[float, float], ...] = ()
         self._reset(None, WAIT, (0.0, 0.0, 0.0), 0.0)
 
     # ---- public API -----------------------------------------------------------
@@ -231,13 +237,18 @@ class Controller:
         return (self._leg_start,) + self._path[self._leg:]
 
     def set_operator(self, vertex: int, action: Action, pose: tuple[float, float, float],
-                     t: float) -> None:
-        """Start executing `action` from `vertex`; the same action while running carries on."""
+                     t: float, park: tuple[float, float] | None = None,
+                     bodies: Sequence[tuple[float, float]] = ()) -> None:
+        """Start executing `action` from `vertex`; the same action while running carries on.
+
+        park: with Wait, the spot to stand at (None: stay); bodies: centres of robots that
+        left the team, kept clear of like walls."""
         if action == self._action and vertex == self._vertex and self._state == RUNNING:
             return
         if not action.is_wait and action not in self.model.actions(vertex):
             raise ValueError(f"{action} is not admissible in vertex {self.model.ids[vertex]}")
-        self._reset(vertex, action, pose, t)
+        self._bodies = tuple((float(b[0]), float(b[1])) for b in bodies)
+        self._reset(vertex, action, pose, t, park)
 
     def expected_ranges(self, pose: tuple[float, float, float]) -> tuple[float, ...]:
         """The 8 readings (in this controller's range origin) the known walls alone give."""
@@ -254,12 +265,14 @@ class Controller:
         a = self._action
         if self._state in (DONE, FAILED):
             return Command(0.0, 0.0, self._state, self._reason, self._failed_door)
+        x, y, th = (float(pose[0]), float(pose[1]), float(pose[2]))
         if a.is_wait or self._vertex is None:
-            return Command(0.0, 0.0, IDLE)
+            if self._park is None:
+                return Command(0.0, 0.0, IDLE)
+            return self._park_step(t, x, y, th, ranges)
         if vertex == a.target:
             self._state = DONE
             return Command(0.0, 0.0, DONE)
-        x, y, th = (float(pose[0]), float(pose[1]), float(pose[2]))
         rim = self._rim(ranges)
         unexpected = self._unexpected(x, y, th, rim)
         prof = PROFILES[a.op]
@@ -272,6 +285,29 @@ class Controller:
             self._best, self._t_best = remaining, t
         elif t - self._t_best > self.progress_timeout:
             return self._fail("timeout", "")
+        vel, omega = self._drive(t, x, y, th, rim, unexpected, prof, remaining)
+        return Command(vel, omega, RUNNING)
+
+    def _park_step(self, t: float, x: float, y: float, th: float, ranges) -> Command:
+        """Drive to the parking spot like a GoTo without wall following; give up where
+        no progress is made (the spot is taken or out of reach): a Wait never fails."""
+        if math.hypot(self._park[0] - x, self._park[1] - y) <= _PARKED:
+            self._park = None
+            return Command(0.0, 0.0, IDLE)
+        rim = self._rim(ranges)
+        unexpected = self._unexpected(x, y, th, rim)
+        self._follow_path(x, y)
+        remaining = self._remaining(x, y)
+        if remaining < self._best - _PROGRESS:
+            self._best, self._t_best = remaining, t
+        elif t - self._t_best > 0.5 * self.progress_timeout:
+            self._park = None
+            return Command(0.0, 0.0, IDLE)
+        vel, omega = self._drive(t, x, y, th, rim, unexpected, PROFILES[GT], remaining)
+        return Command(vel, omega, IDLE)
+
+    def _drive(self, t, x, y, th, rim, unexpected, prof: Profile, remaining: float):
+        """(v, omega) of one tick of driving the planned path: the arbitrated behaviours."""
         self._update_escape(t, x, y, th, rim, remaining, prof)
         target = self._pursuit(x, y, _LOOKAHEAD)
         err = heading_error((x, y, th), target)
@@ -286,13 +322,14 @@ class Controller:
         self.last_vote = vote
         vel = min(max(vote.vel, -0.1 * self.max_speed), self.max_speed)
         omega = min(max(vote.omega, -self.max_omega), self.max_omega)
-        return Command(vel, omega, RUNNING)
+        return vel, omega
 
     # ---- operator set-up ------------------------------------------------------
 
-    def _reset(self, vertex, action: Action, pose, t: float) -> None:
+    def _reset(self, vertex, action: Action, pose, t: float, park=None) -> None:
         self._vertex = vertex
         self._action = action
+        self._park = None
         self._state = IDLE if action.is_wait or vertex is None else RUNNING
         self._reason = ""
         self._failed_door = ""
@@ -311,6 +348,8 @@ class Controller:
         self._leg = 0
         if self._state != RUNNING:
             self._best = 0.0
+            if park is not None and vertex is not None and not self.model.is_door(vertex):
+                self._start_park(vertex, p, park)
             return
         m = self.model
         if action.op == FD:
@@ -320,6 +359,14 @@ class Controller:
         self._goal = self._goal_point(vertex, action, p)
         self._obstacles = self._obstacles_for(vertex, action)
         self._candidates = self._candidates_for(vertex, action)
+        self._plan(p)
+
+    def _start_park(self, vertex: int, p, park) -> None:
+        self._park = (float(park[0]), float(park[1]))
+        self._goal = self._park
+        sec = self.model.sectors[vertex]
+        self._obstacles = self._near_obstacles([sec], None)
+        self._candidates = _lattice([(sec.xmin, sec.ymin, sec.xmax, sec.ymax)], self.radius)
         self._plan(p)
 
     def _goal_point(self, vertex: int, a: Action, p) -> tuple[float, float]:
@@ -350,7 +397,10 @@ class Controller:
         return [m.world.sector(sid) for sid in d.sectors]
 
     def _obstacles_for(self, vertex: int, a: Action) -> _Obstacles:
-        secs = self._sectors_for(vertex, a)
+        return self._near_obstacles(self._sectors_for(vertex, a), self._door)
+
+    def _near_obstacles(self, secs: list[Sector], own) -> _Obstacles:
+        """Known walls, foreign door discs and bodies around `secs` (1 m margin)."""
         x0 = min(s.xmin for s in secs) - 1.0
         y0 = min(s.ymin for s in secs) - 1.0
         x1 = max(s.xmax for s in secs) + 1.0
@@ -359,12 +409,13 @@ class Controller:
         lo, hi = w.min(axis=1), w.max(axis=1)
         near = (hi[:, 0] >= x0) & (lo[:, 0] <= x1) & (hi[:, 1] >= y0) & (lo[:, 1] <= y1)
         wa, wb = w[near, 0, :], w[near, 1, :]
-        discs = np.array([d.c for d in self._doors if d is not self._door
-                          and x0 <= d.c[0] <= x1 and y0 <= d.c[1] <= y1], dtype=np.float64)
-        discs = discs.reshape(-1, 2)
-        rd = np.array([d.r for d in self._doors if d is not self._door
-                       and x0 <= d.c[0] <= x1 and y0 <= d.c[1] <= y1], dtype=np.float64)
-        clear = np.concatenate([np.full(wa.shape[0], self.radius + _WALL_MARGIN), rd + _DISC_MARGIN])
+        near_doors = [d for d in self._doors if d is not own
+                      and x0 <= d.c[0] <= x1 and y0 <= d.c[1] <= y1]
+        bodies = [b for b in self._bodies if x0 <= b[0] <= x1 and y0 <= b[1] <= y1]
+        discs = np.array([d.c for d in near_doors] + bodies, dtype=np.float64).reshape(-1, 2)
+        rd = np.array([d.r + _DISC_MARGIN for d in near_doors]
+                      + [2 * self.radius + _BODY_MARGIN] * len(bodies), dtype=np.float64)
+        clear = np.concatenate([np.full(wa.shape[0], self.radius + _WALL_MARGIN), rd])
         return _Obstacles(np.concatenate([wa, discs]), np.concatenate([wb, discs]), clear)
 
     def _candidates_for(self, vertex: int, a: Action) -> np.ndarray:

@@ -14,8 +14,10 @@ import time
 from dataclasses import dataclass
 
 import msgpack
+import zenoh
 
 from agent.controller import Controller
+from agent.parking import park_spots
 from shared.wire import keys
 from shared.core.actions import WAIT, Action
 from shared.wire.messages import (Cmd, DecodeError, DropCounter, End, Event, Scan, Stage, Status,
@@ -28,7 +30,7 @@ from shared.core.world import Point, World
 
 __all__ = ["AgentConfig", "Agent", "run_agent"]
 
-_SCAN, _STAGE, _END = "scan", "stage", "end"
+_SCAN, _STAGE, _END, _COORD = "scan", "stage", "end", "coordinator"
 
 
 @dataclass(frozen=True, slots=True)
@@ -37,7 +39,9 @@ class AgentConfig:
     zenoh: ZenohArgs
     max_speed: float = 0.5
     progress_timeout: float = 8.0
-    stage_wait: float = 2.0  # wall seconds a scan may wait for the stage it announces
+    # wall seconds a scan may wait for the stage it announces while the coordinator is
+    # alive (in lockstep the world waits with it, so load never changes what happens)
+    stage_wait: float = 30.0
     stale_wait: float = 10.0  # wall seconds a stale stage is held still before acting again
     verbose: bool = True
 
@@ -54,6 +58,8 @@ class _Held:
     solution: str = ""
     reported: bool = False
     plan_ms: float = 0.0
+    park: tuple[float, float] | None = None  # with Wait: where to stand (agent.parking)
+    bodies: tuple[tuple[float, float], ...] = ()  # robots that left the team
 
 
 @dataclass
@@ -83,6 +89,7 @@ class Agent:
         self.vertex: int | None = None
         self.odo = _Odometry()
         self.ended = False
+        self.coordinator_alive = False
         self.last_tick = 0
         # after a hang or a worldsim restart the held stage is stale: stand still until
         # a newer stage arrives (the coordinator restages on our rejoin / the world's return)
@@ -131,6 +138,10 @@ class Agent:
             v = self.model.index[me.vertex]
             act = plan.action_of(self.robot) if plan.status not in (DONE, UNREACHABLE) else WAIT
             nxt = _Held(stage, sid, act, v, self.model.label(v, act), plan.solution_digest)
+            acts = plan.actions if plan.status not in (DONE, UNREACHABLE) else (WAIT,) * len(plan.robots)
+            if act.is_wait:
+                nxt.park = park_spots(self.model, stage, acts).get(self.robot)
+            nxt.bodies = tuple(b.position for b in stage.bodies)
         nxt.plan_ms = (time.perf_counter() - t0) * 1000.0
         self.pending = (msg.tick, nxt)
         self.publish_status(nxt)
@@ -159,9 +170,10 @@ class Agent:
         if self.stale is not None and now - self.stale_since > self.cfg.stale_wait:
             self.stale = None
             self._restart_op = False
-            if self.pending is None and self.held.stage is not None and not self.held.reported:
-                self.controller.set_operator(self.held.vertex, self.held.action, self._pose,
-                                             self._t)
+            h = self.held
+            if self.pending is None and h.stage is not None and not h.reported:
+                self.controller.set_operator(h.vertex, h.action, self._pose, self._t,
+                                             park=h.park, bodies=h.bodies)
             if self.cfg.verbose:
                 print(f"UNSTALE stage={self.newest[0]}.{self.newest[1]} robot={self.robot}",
                       flush=True)
@@ -182,7 +194,8 @@ class Agent:
         self.stale = None  # a stage newer than the stale one, acted on at a fresh scan
         self.held = nxt
         if not carried:
-            self.controller.set_operator(nxt.vertex, nxt.action, self._pose, self._t)
+            self.controller.set_operator(nxt.vertex, nxt.action, self._pose, self._t,
+                                         park=nxt.park, bodies=nxt.bodies)
 
     # ---- sensing and control -----------------------------------------------
 
@@ -196,6 +209,10 @@ class Agent:
         """Step the controller on a scan; False when the answer is withheld (an event was
         just reported: the robot stops and the world waits for the next stage)."""
         self._pose, self._t = (scan.x, scan.y, scan.theta), scan.t
+        if scan.ended:  # worldsim saw the run's end (we missed the End: frozen, late)
+            self.finish(scan.ended, "worldsim")
+            self._send_cmd(scan.tick, 0.0, 0.0)
+            return True
         v = self.model.index.get(scan.vertex)
         if v is None:
             self.drops.drop("scan-vertex")
@@ -240,6 +257,8 @@ class Agent:
         A scan announcing a newer stage waits for it; so does the scan on which this
         robot reported an event (the world stays at that tick until the new stage exists).
         """
+        if not self.coordinator_alive or scan.ended:
+            return None  # nobody to send it: hold the last stage, stopped at its target
         need = (scan.epoch, scan.stage)
         if self.held.reported and self.pending is None:
             need = max(need, (self.held.sid[0], self.held.sid[1] + 1))
@@ -263,8 +282,10 @@ class Agent:
     def _event(self, kind: str, scan: Scan, reason: str = "", door: str = "") -> None:
         h = self.held
         h.reported = True
+        target = "" if h.action.is_wait else self.model.ids[h.action.target]
         self.pub_event.put(encode(Event(str(self.robot), self.robot, h.sid[0], h.sid[1], kind,
-                                        scan.vertex, qpos(scan.x), qpos(scan.y), reason, door)))
+                                        scan.vertex, qpos(scan.x), qpos(scan.y), reason, door,
+                                        scan.tick, target)))
         if self.cfg.verbose:
             print(f"EVENT stage={h.sid[0]}.{h.sid[1]} robot={self.robot} {kind} "
                   f"vertex={scan.vertex} {reason}".rstrip(), flush=True)
@@ -292,11 +313,18 @@ class Agent:
         except DecodeError:
             self.drops.drop("end")
             return
-        self.ended = True
         self.visited |= set(end.visited)
+        self.finish(end.status, "coordinator")
+
+    def finish(self, status: str, source: str) -> None:
+        """The run is over: stop, say so once and leave the loop."""
+        if self.ended:
+            return
+        self.ended = True
         self.stop_robot()
         self.publish_status()
-        print(f"END robot={self.robot} status={end.status}", flush=True)
+        print(f"END robot={self.robot} status={status}"
+              + (f" (from {source})" if source != "coordinator" else ""), flush=True)
 
     def stop_robot(self) -> None:
         self.pub_cmd.put(encode(Cmd(str(self.robot), self.robot, self.last_tick, 0.0, 0.0,
@@ -316,6 +344,8 @@ def run_agent(cfg: AgentConfig, world: World, stop: threading.Event) -> int:
         session.declare_subscriber(keys.scan(team, rid), inbox.sink(_SCAN))
         session.declare_subscriber(keys.stage(team), inbox.sink(_STAGE))
         session.declare_subscriber(keys.end(team), inbox.sink(_END))
+        session.liveliness().declare_subscriber(keys.alive(team, "coordinator"),
+                                                inbox.sink(_COORD), history=True)
         session.declare_queryable(keys.agent_state(team, rid),
                                   lambda q: q.reply(keys.agent_state(team, rid), agent.snapshot()))
         agent.publish_status()
@@ -345,7 +375,9 @@ def run_agent(cfg: AgentConfig, world: World, stop: threading.Event) -> int:
                         continue
                     if stages:
                         _newest_stage(agent, stages)
-                    if kind == _END:
+                    if kind == _COORD:
+                        agent.coordinator_alive = sample.kind == zenoh.SampleKind.PUT
+                    elif kind == _END:
                         agent.handle_end(payload)
                     else:
                         try:
@@ -416,3 +448,4 @@ class _Watch:
             gap = max(gap, now - self.beat)
             self.beat = now
         return gap
+

@@ -16,9 +16,18 @@ logs and broadcasts in order. The rules are those of docs/protocol.md:
   key names another robot are ignored and counted), and when a robot joins (once it
   has a pose) or a stage member leaves;
 - visited grows by every goal sector a member's pose (or own event) has been in;
-- a `failed` event naming door D sets o_D := o_D / 4, and below 0.01 to 0;
+- a `failed` event naming door D sets o_D := o_D / 4, and below 0.01 to 0; a `failed`
+  "timeout" of an action on edge (v, t) counts one failure of that edge (the stage
+  input's `blocked`; the planners weigh and then leave out failing edges), a failure
+  count returns to 0 when a pose shows a robot crossing the edge, and an edge that failed
+  MAX_TRIES times in all stays counted for the rest of the run;
+- robots with a pose that are not members (their agents left) are the stage's bodies;
+- a stage triggered by an event of tick T is formed once every member's pose has reached
+  tick T (in lockstep the world waits for the event's robot), so its positions are those
+  of tick T whatever the order in which samples arrive;
 - the run ends when visited ⊇ goal (`complete`) or when no unexplored goal sector is
-  reachable from any member's vertex under the current beliefs (`unreachable`);
+  reachable from any member's vertex in the graph the planners use for that stage
+  (beliefs, bodies and failures: `Planner.model_for`) (`unreachable`);
 - every member's `Status` for the current stage must carry the digest of the stage
   sent, and all members the same solution digest; disagreements are recorded.
 """
@@ -29,20 +38,22 @@ from collections import Counter
 from dataclasses import dataclass, field
 
 from shared.wire.messages import End, Event, Pose, Status
-from shared.core.model import INF, Model
-from shared.core.quant import qprob, unqprob
-from shared.core.stage import Member, StageInput, default_beliefs, world_digest
+from shared.core.model import INF, TRIES
+from shared.core.planners import Planner
+from shared.core.quant import qpos, qprob, unqprob
+from shared.core.stage import Body, Member, StageInput, default_beliefs, world_digest
 from shared.core.world import Point, World
 
 __all__ = [
     "NewStage", "RunEnd", "Report", "Output", "RobotView", "CoordinatorState",
-    "COMPLETE", "UNREACHABLE", "BELIEF_FLOOR", "BELIEF_FACTOR", "SENDER",
+    "COMPLETE", "UNREACHABLE", "BELIEF_FLOOR", "BELIEF_FACTOR", "SENDER", "MAX_TRIES",
 ]
 
 COMPLETE, UNREACHABLE = "complete", "unreachable"
 BELIEF_FACTOR = 4  # o := o / 4 on a failed event naming the door
 BELIEF_FLOOR = 0.01  # below this a door is known closed (o = 0)
 SENDER = "coordinator"
+MAX_TRIES = 2 * TRIES  # failures of one edge over the whole run after which it stays out
 
 
 @dataclass(frozen=True, slots=True)
@@ -144,7 +155,10 @@ class CoordinatorState:
         self.t_last: float | None = None
         self._checks = _StageChecks()
         self._seen_events: set[tuple] = set()
-        self._models: dict[tuple, Model] = {}
+        self._planner = Planner(world)
+        self.failures: dict[tuple[str, str], int] = {}  # edge -> failures since last crossed
+        self.tries: Counter[tuple[str, str]] = Counter()  # edge -> failures in the whole run
+        self._deferred: tuple[str, Event] | None = None  # an event's stage, waiting for poses
         self.held = False  # the adapter holds the first stage back (restart recovery)
         self.world_lost = False  # worldsim went away mid-run; restage from its new poses
 
@@ -217,8 +231,11 @@ class CoordinatorState:
         if self.ended:
             return []
         rv = self.robots[pose.robot]
-        had_pose = rv.pose is not None
+        old = rv.pose
+        had_pose = old is not None
         rv.pose = pose
+        if old is not None and old.vertex != pose.vertex:
+            self._crossed(old.vertex, pose.vertex)
         self.t_last = pose.t if self.t_last is None else max(self.t_last, pose.t)
         grew = rv.alive and self._visit(pose.vertex)
         if self.world_lost:
@@ -231,6 +248,9 @@ class CoordinatorState:
             return self.on_tick(now)
         if rv.alive and not had_pose and not self._in_stage(pose.robot):
             return self._restage("join", now)
+        if self._deferred is not None and self._poses_reached(self._deferred[1].tick):
+            reason, ev = self._deferred
+            return self._restage(reason, now, sender=ev)
         if grew:
             return self._check_end()
         return []
@@ -274,7 +294,12 @@ class CoordinatorState:
                 self._drop_belief(ev.door)
             else:
                 self.drops["event_unknown_door"] += 1
+        elif ev.event == "failed" and ev.reason == "timeout":
+            self._learn_timeout(ev, cur)
         self._visit(ev.vertex)
+        if ev.tick >= 0 and not self._poses_reached(ev.tick):
+            self._deferred = (ev.event, ev)  # formed once every member's pose reached ev.tick
+            return []
         return self._restage(ev.event, now, sender=ev)
 
     def on_status(self, st: Status, now: float, key_robot: int | None = None) -> list[Output]:
@@ -346,19 +371,6 @@ class CoordinatorState:
     def unexplored(self) -> tuple[str, ...]:
         return tuple(g for g in self.goal if g not in self.visited)
 
-    def model(self) -> Model:
-        key = tuple(sorted(self.beliefs.items()))
-        m = self._models.get(key)
-        if m is None:
-            m = self._models[key] = Model(self.world, {d: unqprob(p) for d, p in self.beliefs.items()})
-        return m
-
-    def reachable(self, vertices) -> tuple[str, ...]:
-        """The unexplored goal sectors some vertex in `vertices` has a path to."""
-        m = self.model()
-        vs = [m.index[v] for v in vertices]
-        return tuple(u for u in self.unexplored() if any(m.dist[v, m.index[u]] != INF for v in vs))
-
     def snapshot(self) -> dict:
         """Everything the state queryable and the summary show (msgpack/JSON friendly)."""
         cur = self.current
@@ -392,6 +404,8 @@ class CoordinatorState:
             "disagreements": [dict(d) for d in self.disagreements],
             "drops": dict(self.drops),
             "ignored_ids": dict(self.ignored_ids),
+            "failures": [[a, b, c, self.tries[(a, b)]] for (a, b), c in sorted(self.failures.items())],
+            "bodies": [m.robot for m in cur.input.bodies] if cur else [],
             "status": self.ended.end.status if self.ended else "running",
             "unreachable": list(self.ended.end.unreachable) if self.ended else [],
         }
@@ -420,6 +434,25 @@ class CoordinatorState:
             return True
         return False
 
+    def _learn_timeout(self, ev: Event, cur: NewStage) -> None:
+        """One more failure of the edge the robot's action was on (no cause is known)."""
+        me = next(m for m in cur.input.members if m.robot == ev.robot)
+        if ev.target not in self.vertex_ids or ev.target == me.vertex:
+            self.drops["event_bad_target"] += 1
+            return
+        edge = (me.vertex, ev.target)
+        self.failures[edge] = self.failures.get(edge, 0) + 1
+        self.tries[edge] += 1
+
+    def _crossed(self, a: str, b: str) -> None:
+        """A pose shows a robot gone from a to b: the edge is passable again, unless it
+        failed MAX_TRIES times in this run (then it stays out: no failure repeats forever)."""
+        if (a, b) in self.failures and self.tries[(a, b)] < MAX_TRIES:
+            del self.failures[(a, b)]
+
+    def _poses_reached(self, tick: int) -> bool:
+        return all(self.robots[r].pose.tick >= tick for r in self.members)
+
     def _drop_belief(self, door: str) -> None:
         o = unqprob(self.beliefs[door]) / BELIEF_FACTOR
         self.beliefs[door] = 0 if o < BELIEF_FLOOR else qprob(o)
@@ -438,7 +471,7 @@ class CoordinatorState:
         members = self.members
         if self.ended or (not members and self.unexplored()):
             return []  # nobody to explore with: wait for a join, do not give up
-        return self._check_end_for(members, None)
+        return self._check_end_for(self._stage_input(members, None))
 
     def _end(self, status: str, unreachable: tuple[str, ...]) -> list[Output]:
         cur = self.current
@@ -449,26 +482,15 @@ class CoordinatorState:
         return [self.ended]
 
     def _restage(self, reason: str, now: float, sender: Event | None = None) -> list[Output]:
+        self._deferred = None
         members = self.members
         if not members:
             return []  # no stage without members; the next join forms one
-        ends = self._check_end_for(members, sender)
+        si = self._stage_input(members, sender)
+        ends = self._check_end_for(si)
         if ends:
             return ends
-        ms, ticks = [], []
-        for r in members:
-            p = self.robots[r].pose
-            if sender is not None and sender.robot == r:
-                ms.append(Member(r, sender.vertex, sender.x_um, sender.y_um))
-            else:
-                ms.append(Member.at(r, p.vertex, Point(p.x, p.y)))
-            ticks.append(p.tick)
-        stage_no = self.next_stage
-        si = StageInput(team=self.team, epoch=self.epoch, stage=stage_no, world=self.world_digest,
-                        members=tuple(ms), visited=self.visited_ordered, goal=self.goal,
-                        beliefs=tuple((d.id, self.beliefs[d.id]) for d in self.world.doors),
-                        game=self.game, energy=self.energy, planner=self.planner)
-        ns = NewStage(si, reason, max(ticks))
+        ns = NewStage(si, reason, max(self.robots[r].pose.tick for r in members))
         self.next_stage += 1
         self.current = ns
         self.stages_sent += 1
@@ -478,15 +500,33 @@ class CoordinatorState:
             self.t_first = self.t_last
         return [ns]
 
-    def _check_end_for(self, members, sender: Event | None) -> list[Output]:
+    def _stage_input(self, members, sender: Event | None) -> StageInput:
+        ms = []
+        for r in members:
+            p = self.robots[r].pose
+            if sender is not None and sender.robot == r:
+                ms.append(Member(r, sender.vertex, sender.x_um, sender.y_um))
+            else:
+                ms.append(Member.at(r, p.vertex, Point(p.x, p.y)))
+        bodies = tuple(Body(r, qpos(v.pose.x), qpos(v.pose.y)) for r, v in sorted(self.robots.items())
+                       if v.pose is not None and r not in members)
+        blocked = tuple(sorted((a, b, c) for (a, b), c in self.failures.items() if c > 0))
+        return StageInput(team=self.team, epoch=self.epoch, stage=self.next_stage,
+                          world=self.world_digest, members=tuple(ms),
+                          visited=self.visited_ordered, goal=self.goal,
+                          beliefs=tuple((d.id, self.beliefs[d.id]) for d in self.world.doors),
+                          game=self.game, energy=self.energy, planner=self.planner,
+                          bodies=bodies, blocked=blocked)
+
+    def _check_end_for(self, si: StageInput) -> list[Output]:
         if self.ended:
             return []
         left = self.unexplored()
         if not left:
             return self._end(COMPLETE, ())
-        verts = [sender.vertex if sender is not None and sender.robot == r
-                 else self.robots[r].pose.vertex for r in members]
-        if not self.reachable(verts):
+        m = self._planner.model_for(si)
+        vs = [m.index[x.vertex] for x in si.members]
+        if not any(m.dist[v, m.index[u]] != INF for v in vs for u in left):
             return self._end(UNREACHABLE, left)
         return []
 

@@ -67,6 +67,8 @@ class Engine:
     answered: set = field(default_factory=set)
     robots: dict = field(default_factory=dict)
     substeps: int = field(init=False)
+    ended: str = ""  # the run's end status once the coordinator's End was seen (latched)
+    ended_at: tuple[int, int] = (0, 0)  # its (epoch, stage): a cmd of a later stage unlatches
 
     def __post_init__(self) -> None:
         c = self.cfg
@@ -136,6 +138,8 @@ class Engine:
         es = (cmd.epoch, cmd.stage)
         if es > self.epoch_stage:
             self.epoch_stage = es
+        if self.ended and es > self.ended_at:  # a new run on the same world
+            self.ended = ""
         return None
 
     def waiting_for(self, live: set[int]) -> set[int]:
@@ -187,7 +191,7 @@ class Engine:
         e, s = self.epoch_stage
         return Scan(sender=SENDER, robot=rid, t=self.t, tick=self.tick,
                     ranges=self.physics.ranges(rid), x=x, y=y, theta=th,
-                    vertex=self.vertex_id(rid), epoch=e, stage=s)
+                    vertex=self.vertex_id(rid), epoch=e, stage=s, ended=self.ended)
 
     def state(self, live: set[int] | None = None) -> dict:
         """The whole world state as plain data (the world-state queryable's reply)."""
@@ -202,6 +206,6 @@ class Engine:
         e, s = self.epoch_stage
         return {"world": self.world.name, "seed": self.cfg.seed, "t": self.t, "tick": self.tick,
                 "tick_hz": self.cfg.tick_hz, "physics_hz": self.cfg.physics_hz,
-                "epoch": e, "stage": s, "robots": robots, "doors": self.physics.doors,
+                "epoch": e, "stage": s, "ended": self.ended, "robots": robots, "doors": self.physics.doors,
                 "boxes": [list(b) for b in self.physics.boxes],
                 "drops": self.drops.snapshot()}

@@ -8,7 +8,9 @@ the liveliness token `alive/worldsim`, watches `alive/agent/<id>` tokens, and
 answers `keys.world_state` with msgpack of `Engine.state` plus process facts.
 
 Time: lockstep (default) simulates tick T+1 once every robot with a live agent has
-sent its Cmd for tick T, or `grace_ms` of wall time after tick T was published;
+sent its Cmd for tick T, or `grace_ms` of wall time after tick T was published (long by
+default: a slow agent on a loaded machine is waited for, so load never changes a run; a
+hung one leaves the live set when its lease ends);
 robots without a live agent are not waited for, and while no agent is live at all
 the clock is paced at `idle_rtf` times real time (0: as fast as it can). Paced (`rtf` > 0) simulates at rtf
 times real time; `rtf` = 0 runs as fast as it can. Both modes stop when the stop
@@ -29,7 +31,7 @@ import zenoh
 from zenoh.handlers import FifoChannel, RingChannel
 
 from shared.wire import keys
-from shared.wire.messages import Cmd, Control, DecodeError, DoorState, decode, encode
+from shared.wire.messages import Cmd, Control, DecodeError, DoorState, End, decode, encode
 from shared.wire.runtime import announce_ready
 from shared.wire.transport import ZenohArgs, open_session
 from shared.core.world import World
@@ -47,7 +49,7 @@ class SimConfig:
     engine: EngineConfig = EngineConfig()
     zenoh: ZenohArgs = ZenohArgs()
     rtf: float = 0.0  # paced mode only (engine.lockstep False): 0 = unpaced
-    grace_ms: float = 200.0
+    grace_ms: float = 10000.0
     idle_rtf: float = 1.0  # lockstep with no live agent: pace at this factor (0 = unpaced)
     duration: float = 0.0  # simulated seconds, 0 = run until stopped
     extra_state: dict = field(default_factory=dict)
@@ -71,13 +73,14 @@ class _Process:
                          for d in world.doors}
         self.cmds = session.declare_subscriber(keys.all_cmds(self.team), RingChannel(4096))
         self.controls = session.declare_subscriber(keys.all_control(self.team), FifoChannel(256))
+        self.ends = session.declare_subscriber(keys.end(self.team), FifoChannel(16))
         self.alive_sub = session.liveliness().declare_subscriber(
             keys.all_alive(self.team), FifoChannel(256), history=True)
         self.queries = session.declare_queryable(keys.world_state(self.team), FifoChannel(64))
         self.token = session.liveliness().declare_token(keys.alive(self.team, SENDER))
 
     def close(self) -> None:
-        for ent in (self.token, self.queries, self.alive_sub, self.controls, self.cmds,
+        for ent in (self.token, self.queries, self.alive_sub, self.ends, self.controls, self.cmds,
                     *self.door_pub.values(), *self.scan_pub.values(), *self.pose_pub.values()):
             with contextlib.suppress(Exception):
                 ent.undeclare()
@@ -105,6 +108,8 @@ class _Process:
                 self.live.discard(rid)
         while (s := self.controls.try_recv()) is not None:
             self.on_control(s)
+        while (s := self.ends.try_recv()) is not None:
+            self.on_end(s)
         while (s := self.cmds.try_recv()) is not None:
             try:
                 cmd = decode(s.payload.to_bytes(), Cmd)
@@ -118,6 +123,18 @@ class _Process:
             with q:
                 q.reply(keys.world_state(self.team), msgpack.packb(self.state(), use_bin_type=True),
                         encoding="application/msgpack")
+
+    def on_end(self, s: zenoh.Sample) -> None:
+        """Latch the run's end: every later scan carries it, so an agent that missed the
+        End (frozen, late) learns it from its next scan."""
+        try:
+            end = decode(s.payload.to_bytes(), End)
+            if end.sender != "coordinator":
+                raise DecodeError("end not sent by the coordinator")
+        except DecodeError:
+            self.engine.drops.drop("end:malformed")
+            return
+        self.engine.ended, self.engine.ended_at = end.status, (end.epoch, end.stage)
 
     def on_control(self, s: zenoh.Sample) -> None:
         try:

@@ -34,8 +34,10 @@ def configure(p: argparse.ArgumentParser) -> None:
                        help="advance a tick when every live agent answered (default)")
     clock.add_argument("--rtf", type=float, default=None, metavar="X",
                        help="paced: X times real time, no waiting for commands; 0 = unpaced")
-    p.add_argument("--grace-ms", type=float, default=200.0,
-                   help="lockstep: wall-clock wait for late agents before a tick advances")
+    p.add_argument("--grace-ms", type=float, default=10000.0,
+                   help="lockstep: wall-clock wait for a live agent that has not answered "
+                        "before a tick advances without it (default 10000: only a hung agent, "
+                        "which its lease drops sooner, ever hits it; load never does)")
     p.add_argument("--idle-rtf", type=float, default=1.0, metavar="X",
                    help="lockstep with no live agent: run at X times real time (0: unpaced)")
     p.add_argument("--cmd-timeout", type=float, default=0.5, metavar="S",

@@ -20,10 +20,11 @@ from shared.core.actions import FD, GT, TD, WAIT, Action
 from shared.core.quant import q
 from shared.core.world import Point, World, shared_wall
 
-__all__ = ["Model", "ENERGY_MODES", "INF"]
+__all__ = ["Model", "ENERGY_MODES", "INF", "TRIES"]
 
 ENERGY_MODES = ("physical", "graph")
 INF = -1  # marks "no path" in integer path tables
+TRIES = 3  # an edge on which this many actions timed out is left out of the graph
 
 
 @dataclass(frozen=True, slots=True)
@@ -36,7 +37,10 @@ class Model:
     """Eq. (2) digraph, min-cost paths, admissible actions, end points and energies."""
 
     def __init__(self, world: World, beliefs: dict[str, float] | None = None,
-                 hysteresis: float = 0.1):
+                 hysteresis: float = 0.1, failures: dict[tuple[str, str], int] | None = None):
+        """`failures` (beyond the paper): per edge (from id, to id), how often an action
+        on it timed out; its eq. (2) factor is multiplied by 1 + failures, and from TRIES
+        on the edge is left out."""
         self.world = world
         self.sectors = world.sectors
         self.doors = world.doors
@@ -53,6 +57,8 @@ class Model:
         self.centres: tuple[Point, ...] = tuple(s.centre for s in world.sectors) + tuple(
             d.centre for d in world.doors)
         self.edges: dict[tuple[int, int], _Edge] = {}
+        self._failures = {(self.index[a], self.index[b]): c for (a, b), c in (failures or {}).items()
+                          if a in self.index and b in self.index}
         self._walls = {}
         a = world.params.a
         for j, d in enumerate(world.doors):
@@ -90,6 +96,10 @@ class Model:
                     self._exit[(dv, self.index[sid])] = Point(d.cx + sign * d.radius, d.cy)
 
     def _add(self, i: int, j: int, factor: float) -> None:
+        c = self._failures.get((i, j), 0)
+        if c >= TRIES:
+            return
+        factor *= 1 + c
         ci, cj = self.centres[i], self.centres[j]
         self.edges[(i, j)] = _Edge(factor, q(math.hypot(cj[0] - ci[0], cj[1] - ci[1]) * factor))
 

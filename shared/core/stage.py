@@ -16,7 +16,7 @@ import msgpack
 from shared.core.quant import qpos, qprob, unqpos
 from shared.core.world import Point, World
 
-__all__ = ["Member", "StageInput", "world_digest", "solution_digest", "SCHEMA"]
+__all__ = ["Member", "Body", "StageInput", "world_digest", "solution_digest", "SCHEMA"]
 
 SCHEMA = 1
 
@@ -40,6 +40,19 @@ class Member:
 
 
 @dataclass(frozen=True, slots=True)
+class Body:
+    """A robot that left the team, still standing in the world at its last pose."""
+
+    robot: int
+    x_um: int
+    y_um: int
+
+    @property
+    def position(self) -> Point:
+        return Point(unqpos(self.x_um), unqpos(self.y_um))
+
+
+@dataclass(frozen=True, slots=True)
 class StageInput:
     """Stage `stage` of epoch `epoch`: members (sorted by id), visited set, goal, beliefs."""
 
@@ -54,18 +67,31 @@ class StageInput:
     game: str = "team"
     energy: str = "physical"
     planner: str = "game"
+    # beyond the paper (docs/protocol.md, "Contention and failures"): robots that left the
+    # team, at their last pose, and the edges on which actions timed out, with the count
+    bodies: tuple[Body, ...] = ()
+    blocked: tuple[tuple[str, str, int], ...] = ()  # (from vertex, to vertex, failures), sorted
     _digest: list = field(default_factory=list, init=False, compare=False, repr=False)
 
     def __post_init__(self) -> None:
         ids = [m.robot for m in self.members]
         if ids != sorted(set(ids)):
             raise ValueError("members must be sorted by robot id without duplicates")
+        bids = [b.robot for b in self.bodies]
+        if bids != sorted(set(bids)) or set(bids) & set(ids):
+            raise ValueError("bodies must be sorted by robot id, none of them a member")
+        if list(self.blocked) != sorted(set(self.blocked)) or any(c < 1 for *_, c in self.blocked):
+            raise ValueError("blocked edges must be sorted, unique, with failures >= 1")
 
     def astuple(self) -> list:
-        return [SCHEMA, self.team, self.epoch, self.stage, self.world,
+        t = [SCHEMA, self.team, self.epoch, self.stage, self.world,
                 [[m.robot, m.vertex, m.x_um, m.y_um] for m in self.members],
                 list(self.visited), list(self.goal), [list(b) for b in self.beliefs],
                 self.game, self.energy, self.planner]
+        if self.bodies or self.blocked:  # omitted when empty: such stages encode as before
+            t += [[[b.robot, b.x_um, b.y_um] for b in self.bodies],
+                  [list(e) for e in self.blocked]]
+        return t
 
     def encode(self) -> bytes:
         """Canonical bytes (msgpack array, fixed field order)."""
@@ -82,9 +108,10 @@ class StageInput:
 
     @classmethod
     def from_tuple(cls, t) -> "StageInput":
-        if not isinstance(t, list) or len(t) != 12 or not _is_int(t[0]) or t[0] != SCHEMA:
+        if not isinstance(t, list) or len(t) not in (12, 14) or not _is_int(t[0]) or t[0] != SCHEMA:
             raise ValueError("not a stage input of schema %d" % SCHEMA)
-        _, team, epoch, stage, world, members, visited, goal, beliefs, game, energy, planner = t
+        _, team, epoch, stage, world, members, visited, goal, beliefs, game, energy, planner = t[:12]
+        bodies, blocked = t[12:] if len(t) == 14 else ([], [])
         _check(isinstance(team, str) and isinstance(world, str), "team/world")
         _check(_is_int(epoch) and _is_int(stage) and epoch >= 0 and stage >= 0, "epoch/stage")
         _check(isinstance(members, list) and all(
@@ -96,9 +123,17 @@ class StageInput:
             isinstance(b, list) and len(b) == 2 and isinstance(b[0], str) and _is_int(b[1])
             and 0 <= b[1] <= 1_000_000 for b in beliefs), "beliefs")
         _check(all(isinstance(x, str) for x in (game, energy, planner)), "game/energy/planner")
+        _check(isinstance(bodies, list) and all(
+            isinstance(b, list) and len(b) == 3 and all(_is_int(x) for x in b) for b in bodies),
+            "bodies")
+        _check(isinstance(blocked, list) and all(
+            isinstance(e, list) and len(e) == 3 and isinstance(e[0], str)
+            and isinstance(e[1], str) and _is_int(e[2]) for e in blocked), "blocked")
+        _check(len(t) == 12 or bool(bodies or blocked), "bodies/blocked (empty ones are omitted)")
         return cls(team, epoch, stage, world, tuple(Member(*m) for m in members),
                    tuple(visited), tuple(goal), tuple((b[0], b[1]) for b in beliefs),
-                   game, energy, planner)
+                   game, energy, planner, tuple(Body(*b) for b in bodies),
+                   tuple((e[0], e[1], e[2]) for e in blocked))
 
     def digest(self) -> str:
         """sha256 hex of the canonical encoding."""

@@ -76,6 +76,7 @@ class Scan(Message):
     vertex: str
     epoch: int = 0  # the newest (epoch, stage) of the cmds that produced this tick
     stage: int = 0
+    ended: str = ""  # the run's end status once worldsim has seen the End ("" while running)
 
     def validate(self) -> None:
         _positive_id(self.robot)
@@ -193,11 +194,15 @@ class Event(Message):
     y_um: int
     reason: str = ""
     door: str = ""
+    tick: int = -1  # the scan tick it was sensed at (-1: unknown)
+    target: str = ""  # the target vertex of the action the event is about
 
     def validate(self) -> None:
         _positive_id(self.robot)
         if self.sender != str(self.robot):
             raise DecodeError("an event must be sent by its robot")
+        if self.tick < -1:
+            raise DecodeError("tick must be >= -1")
         if self.event not in ("done", "failed", "vertex"):
             raise DecodeError(f"unknown event {self.event!r}")
 

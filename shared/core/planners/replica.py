@@ -15,6 +15,7 @@ from collections import OrderedDict
 import numpy as np
 
 from shared.core.actions import WAIT, Action
+from shared.core.contention import edge_failures
 from shared.core.game import StageGame
 from shared.core.model import INF, Model
 from shared.core.planners.base import DONE, OK, STALL, UNREACHABLE, Context, Plan, PlanError
@@ -38,12 +39,14 @@ class Planner:
         self._models: OrderedDict[tuple, Model] = OrderedDict()
         self._cache = cache
 
-    def model(self, beliefs: tuple[tuple[str, int], ...] = ()) -> Model:
-        """The model under these beliefs (the world's own when empty)."""
-        key = tuple(beliefs)
+    def model(self, beliefs: tuple[tuple[str, int], ...] = (),
+              failures: tuple[tuple[str, str, int], ...] = ()) -> Model:
+        """The model under these beliefs (the world's own when empty) and edge failures."""
+        key = (tuple(beliefs), tuple(failures))
         m = self._models.get(key)
         if m is None:
-            m = Model(self.world, {d: p / 1_000_000 for d, p in beliefs})
+            m = Model(self.world, {d: p / 1_000_000 for d, p in beliefs},
+                      failures={(a, b): c for a, b, c in failures})
             self._models[key] = m
             if len(self._models) > self._cache:
                 self._models.popitem(last=False)
@@ -51,11 +54,15 @@ class Planner:
             self._models.move_to_end(key)
         return m
 
+    def model_for(self, stage: StageInput) -> Model:
+        """The model a stage is planned in: its beliefs, bodies and learned failures."""
+        return self.model(stage.beliefs, edge_failures(self.world, stage))
+
     def game(self, stage: StageInput) -> tuple[Model, StageGame | None, frozenset[int]]:
         if stage.world != self.digest:
             raise PlanError(f"stage {stage.stage} is for world {stage.world[:12]}, "
                             f"this planner's world is {self.digest[:12]}")
-        m = self.model(stage.beliefs)
+        m = self.model_for(stage)
         try:
             verts = [m.index[x.vertex] for x in stage.members]
             visited = {m.index[v] for v in stage.visited}
