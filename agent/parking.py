@@ -29,7 +29,7 @@ PORTAL_CLEAR = 0.5  # m kept between a parked robot's rim and an open shared wal
 ROBOT_CLEAR = 0.2  # m kept between the rims of a parked robot and any other
 _SIDE = 0.08  # m kept between a parked robot's rim and its sector's sides
 _STEP = 0.1  # m, the candidate lattice
-_WALL_WEIGHT = 0.5  # m of drive a spot 1 m further from the walls costs
+_WALL_WEIGHT = 1.0  # m of drive a spot 1 m further from the walls costs
 
 
 def park_spots(model: Model, stage: StageInput, actions: tuple[Action, ...]) -> dict[int, Point | None]:

@@ -35,7 +35,7 @@ logs and broadcasts in order. The rules are those of docs/protocol.md:
 from __future__ import annotations
 
 from collections import Counter
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 from shared.wire.messages import End, Event, Pose, Status
 from shared.core.model import INF, TRIES
@@ -159,6 +159,7 @@ class CoordinatorState:
         self.failures: dict[tuple[str, str], int] = {}  # edge -> failures since last crossed
         self.tries: Counter[tuple[str, str]] = Counter()  # edge -> failures in the whole run
         self._deferred: tuple[str, Event] | None = None  # an event's stage, waiting for poses
+        self._failed: list[Event] = []  # failed events of the current stage, not learned yet
         self.held = False  # the adapter holds the first stage back (restart recovery)
         self.world_lost = False  # worldsim went away mid-run; restage from its new poses
 
@@ -289,13 +290,8 @@ class CoordinatorState:
             self.drops["event_future"] += 1
             return []
         self._seen_events.add(seen)
-        if ev.event == "failed" and ev.door:
-            if ev.door in self.beliefs:
-                self._drop_belief(ev.door)
-            else:
-                self.drops["event_unknown_door"] += 1
-        elif ev.event == "failed" and ev.reason == "timeout":
-            self._learn_timeout(ev, cur)
+        if ev.event == "failed":
+            self._failed.append(ev)  # learned from once the poses of its tick are in
         self._visit(ev.vertex)
         if ev.tick >= 0 and not self._poses_reached(ev.tick):
             self._deferred = (ev.event, ev)  # formed once every member's pose reached ev.tick
@@ -434,6 +430,28 @@ class CoordinatorState:
             return True
         return False
 
+    def _learn(self) -> None:
+        """Learn from the current stage's failures, each by its own rule and evidence.
+
+        "door closed" is evidence that door D is closed (o_D := o_D / 4) only when the
+        poses of the event's tick show no other robot in D's disc; with one there, what the
+        sensors saw is that robot: the failure counts on the edge, like a timeout."""
+        cur, failed, self._failed = self.current, self._failed, []
+        for ev in failed:
+            if ev.door and ev.door not in self.beliefs:
+                self.drops["event_unknown_door"] += 1
+            elif ev.door and not self._robot_in_door(ev.door, ev.robot):
+                self._drop_belief(ev.door)
+            elif ev.door or ev.reason == "timeout":
+                self._learn_timeout(ev, cur)
+
+    def _robot_in_door(self, door: str, but: int) -> bool:
+        d = self.world.door(door)
+        reach = d.radius + self.world.params.robot_diameter
+        return any(v.pose is not None and r != but
+                   and (v.pose.x - d.cx) ** 2 + (v.pose.y - d.cy) ** 2 < reach ** 2
+                   for r, v in self.robots.items())
+
     def _learn_timeout(self, ev: Event, cur: NewStage) -> None:
         """One more failure of the edge the robot's action was on (no cause is known)."""
         me = next(m for m in cur.input.members if m.robot == ev.robot)
@@ -483,6 +501,7 @@ class CoordinatorState:
 
     def _restage(self, reason: str, now: float, sender: Event | None = None) -> list[Output]:
         self._deferred = None
+        self._learn()
         members = self.members
         if not members:
             return []  # no stage without members; the next join forms one
@@ -508,6 +527,7 @@ class CoordinatorState:
                 ms.append(Member(r, sender.vertex, sender.x_um, sender.y_um))
             else:
                 ms.append(Member.at(r, p.vertex, Point(p.x, p.y)))
+        ms = self._commitments(ms)
         bodies = tuple(Body(r, qpos(v.pose.x), qpos(v.pose.y)) for r, v in sorted(self.robots.items())
                        if v.pose is not None and r not in members)
         blocked = tuple(sorted((a, b, c) for (a, b), c in self.failures.items() if c > 0))
@@ -517,6 +537,17 @@ class CoordinatorState:
                           beliefs=tuple((d.id, self.beliefs[d.id]) for d in self.world.doors),
                           game=self.game, energy=self.energy, planner=self.planner,
                           bodies=bodies, blocked=blocked)
+
+    def _commitments(self, ms: list[Member]) -> list[Member]:
+        """Mark where each member has just come from when the stage brings nothing else
+        new (same visited set, beliefs and members as the stage before)."""
+        prev = self.current.input if self.current is not None else None
+        beliefs = tuple((d.id, self.beliefs[d.id]) for d in self.world.doors)
+        if (prev is None or prev.visited != self.visited_ordered or prev.beliefs != beliefs
+                or [m.robot for m in prev.members] != [m.robot for m in ms]):
+            return ms
+        return [replace(m, came_from=old.vertex) if old.vertex != m.vertex else m
+                for m, old in zip(ms, prev.members)]
 
     def _check_end_for(self, si: StageInput) -> list[Output]:
         if self.ended:

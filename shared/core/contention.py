@@ -9,11 +9,13 @@ from __future__ import annotations
 
 import math
 
-from shared.core.model import TRIES
+from shared.core.actions import WAIT, Action
+from shared.core.model import TRIES, Model
+from shared.core.quant import q
 from shared.core.stage import StageInput
 from shared.core.world import World
 
-__all__ = ["edge_failures", "blocking_doors"]
+__all__ = ["edge_failures", "blocking_doors", "share_doors"]
 
 
 def blocking_doors(world: World, stage: StageInput) -> tuple[str, ...]:
@@ -39,3 +41,52 @@ def edge_failures(world: World, stage: StageInput) -> tuple[tuple[str, str, int]
         for sid in world.door(did).sectors:
             out[(sid, did)] = max(out.get((sid, did), 0), TRIES)
     return tuple(sorted((a, b, c) for (a, b), c in out.items()))
+
+
+def share_doors(model: Model, stage: StageInput, verts, actions: tuple[Action, ...]
+                ) -> tuple[Action, ...]:
+    """One side at a time through every door: the joint action with contention resolved.
+
+    A door is contended when members would pass it from both sides in one stage: by
+    FindDoor from its sectors, and by TraverseDoor (or Wait) inside its disc. Inside the
+    disc beats outside, then the shorter straight drive to the door's centre, then the
+    lower id; every other member that would enter the door from another side than the
+    winner's waits this stage (and parks clear of it). A member that waits inside a door
+    another member wants to enter is sent out to the side away from the first of them,
+    so a door is never held by a robot at rest. Without contention the joint action is
+    returned unchanged.
+    """
+    acts = list(actions)
+    for j, door in enumerate(model.doors):
+        dv = model.n_sectors + j
+        users = []  # (inside, drive, robot index, side it enters from or None)
+        for i, (v, a) in enumerate(zip(verts, acts)):
+            p = stage.members[i].position
+            drive = math.hypot(p[0] - door.cx, p[1] - door.cy)
+            if v == dv:
+                side = None if a.is_wait else _other_side(model, door, a.target)
+                users.append((0, drive, i, side))
+            elif not a.is_wait and a.target == dv:
+                users.append((1, drive, i, v))
+        if len(users) < 2:
+            continue
+        users.sort(key=lambda u: (u[0], q(u[1]), stage.members[u[2]].robot))
+        first = users[0]
+        if first[0] == 0 and first[3] is None:  # someone waits in the door: send it out
+            comer = next((u for u in users if u[0] == 1), None)
+            if comer is None:
+                continue
+            out = _other_side(model, door, comer[3])
+            exit_ = next((a for a in model.actions(dv) if a.target == out), None)
+            if exit_ is not None:
+                acts[first[2]] = exit_
+                first = (0, first[1], first[2], comer[3])
+        for inside, _, i, side in users[1:]:
+            if inside == 1 and side != first[3]:
+                acts[i] = WAIT
+    return tuple(acts)
+
+
+def _other_side(model: Model, door, sector_vertex: int) -> int:
+    a, b = (model.index[s] for s in door.sectors)
+    return b if sector_vertex == a else a

@@ -58,7 +58,10 @@ class StageGame:
     """The normal-form game of one stage: robots, their options and the cost rule."""
 
     def __init__(self, model: Model, vertices: Sequence[int], positions: Sequence[Point],
-                 unexplored: frozenset[int], energy: str = "physical"):
+                 unexplored: frozenset[int], energy: str = "physical",
+                 banned: Sequence[int] = ()):
+        """`banned` (beyond the paper): per robot, a target vertex its moves may not have
+        this stage (-1: none), the commitment rule of docs/protocol.md."""
         self.model = model
         self.vertices = tuple(vertices)
         self.positions = tuple(positions)
@@ -68,9 +71,12 @@ class StageGame:
         results = sorted({model.result(v, a) for v in self.vertices for a in model.actions(v)})
         dmin = dict(zip(results, model.dmin(unexplored, results).tolist()))
         options: list[tuple[Option, ...]] = []
-        for v, p in zip(self.vertices, self.positions):
+        bans = tuple(banned) or (-1,) * len(self.vertices)
+        for v, p, ban in zip(self.vertices, self.positions, bans):
             opts = []
             for a in model.actions(v):
+                if not a.is_wait and a.target == ban:
+                    continue
                 x1 = model.result(v, a)
                 d = dmin[x1]
                 if d == INF:

@@ -29,14 +29,22 @@ class Member:
     vertex: str
     x_um: int
     y_um: int
+    # beyond the paper: the vertex it has just come from when nothing else changed since
+    # the stage before (no visit, belief or membership change); the planners do not send
+    # it straight back there (docs/protocol.md, "Commitment")
+    came_from: str = ""
 
     @property
     def position(self) -> Point:
         return Point(unqpos(self.x_um), unqpos(self.y_um))
 
     @classmethod
-    def at(cls, robot: int, vertex: str, p: Point) -> "Member":
-        return cls(robot, vertex, qpos(p[0]), qpos(p[1]))
+    def at(cls, robot: int, vertex: str, p: Point, came_from: str = "") -> "Member":
+        return cls(robot, vertex, qpos(p[0]), qpos(p[1]), came_from)
+
+    def astuple(self) -> list:
+        t = [self.robot, self.vertex, self.x_um, self.y_um]
+        return t + [self.came_from] if self.came_from else t  # omitted when empty
 
 
 @dataclass(frozen=True, slots=True)
@@ -85,7 +93,7 @@ class StageInput:
 
     def astuple(self) -> list:
         t = [SCHEMA, self.team, self.epoch, self.stage, self.world,
-                [[m.robot, m.vertex, m.x_um, m.y_um] for m in self.members],
+                [m.astuple() for m in self.members],
                 list(self.visited), list(self.goal), [list(b) for b in self.beliefs],
                 self.game, self.energy, self.planner]
         if self.bodies or self.blocked:  # omitted when empty: such stages encode as before
@@ -115,8 +123,9 @@ class StageInput:
         _check(isinstance(team, str) and isinstance(world, str), "team/world")
         _check(_is_int(epoch) and _is_int(stage) and epoch >= 0 and stage >= 0, "epoch/stage")
         _check(isinstance(members, list) and all(
-            isinstance(m, list) and len(m) == 4 and _is_int(m[0]) and isinstance(m[1], str)
-            and _is_int(m[2]) and _is_int(m[3]) for m in members), "members")
+            isinstance(m, list) and len(m) in (4, 5) and _is_int(m[0]) and isinstance(m[1], str)
+            and _is_int(m[2]) and _is_int(m[3])
+            and (len(m) == 4 or (isinstance(m[4], str) and m[4])) for m in members), "members")
         _check(isinstance(visited, list) and all(isinstance(v, str) for v in visited), "visited")
         _check(isinstance(goal, list) and all(isinstance(v, str) for v in goal), "goal")
         _check(isinstance(beliefs, list) and all(

@@ -15,7 +15,7 @@ from collections import OrderedDict
 import numpy as np
 
 from shared.core.actions import WAIT, Action
-from shared.core.contention import edge_failures
+from shared.core.contention import edge_failures, share_doors
 from shared.core.game import StageGame
 from shared.core.model import INF, Model
 from shared.core.planners.base import DONE, OK, STALL, UNREACHABLE, Context, Plan, PlanError
@@ -72,8 +72,12 @@ class Planner:
         unexplored = frozenset(goal - visited)
         if not stage.members:
             return m, None, unexplored
+        try:
+            banned = [m.index[x.came_from] if x.came_from else -1 for x in stage.members]
+        except KeyError as e:
+            raise PlanError(f"stage {stage.stage} names unknown vertex {e.args[0]!r}") from None
         return m, StageGame(m, verts, [x.position for x in stage.members], unexplored,
-                            stage.energy), unexplored
+                            stage.energy, banned), unexplored
 
     def plan(self, stage: StageInput) -> Plan:
         m, game, unexplored = self.game(stage)
@@ -91,10 +95,13 @@ class Planner:
         except ValueError as e:
             raise PlanError(str(e)) from None
         choice = fn(Context(stage, m, game, verts, unexplored, self.solver, horizon))
+        acts, cost, status = choice.actions, choice.cost, OK
         if choice.stall:
-            acts = self._stall_break(m, verts, unexplored)
-            return self._result(stage, m, verts, robots, acts, None, STALL, ())
-        return self._result(stage, m, verts, robots, choice.actions, choice.cost, OK, ())
+            acts, cost, status = self._stall_break(m, verts, unexplored), None, STALL
+        shared = share_doors(m, stage, verts, acts)
+        if shared != acts:  # bodies would meet in a door: not the paper's cost any more
+            acts, cost = shared, None
+        return self._result(stage, m, verts, robots, acts, cost, status, ())
 
     def _stall_break(self, m: Model, verts, unexplored: frozenset[int]) -> tuple[Action, ...]:
         """The robot nearest an unexplored goal sector takes the first step of its path."""

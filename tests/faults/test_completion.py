@@ -1,0 +1,136 @@
+"""Every team finishes: robots that die, freeze and block doorways in real processes.
+
+The run must end (never by a wall timeout) with the outcome the world allows: complete
+when the rest of the goal is reachable for the survivors, else `unreachable` naming the
+sectors that truly are (behind a door worldsim drew closed, or a body standing in a
+door). See docs/protocol.md, "Contention and failures".
+"""
+
+from __future__ import annotations
+
+import random
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import networkx as nx
+import pytest
+
+from tests.faults.harness import Team
+from worldsim.physics import draw_doors
+
+pytestmark = [pytest.mark.timeout(300), pytest.mark.slow]
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def _office(tmp: Path, rooms: int = 12, seed: int = 1, robots: int = 6) -> str:
+    out = tmp / f"office-{rooms}r-s{seed}.json"
+    subprocess.run([sys.executable, "-m", "shared.cli", "worldgen", "--rooms", str(rooms),
+                    "--seed", str(seed), "--robots", str(robots), "-o", str(out)],
+                   check=True, capture_output=True, cwd=ROOT)
+    return str(out)
+
+
+def _truly_unreachable(team: Team, survivors: list[int]) -> set[str]:
+    """Goal sectors no survivor can reach through doors that are open and hold no body."""
+    world = team.world
+    ws = team.world_state()
+    truth = draw_doors(world, team.seed)
+    bodies = [(r["x"], r["y"]) for r in ws["robots"] if r["id"] not in survivors]
+    rad = world.params.robot_diameter / 2
+    g = nx.Graph()
+    g.add_nodes_from(s.id for s in world.sectors)
+    g.add_edges_from(world.links)
+    for d in world.doors:
+        blocked = any((x - d.cx) ** 2 + (y - d.cy) ** 2 < (d.radius + rad) ** 2 for x, y in bodies)
+        if truth[d.id] and not blocked:
+            g.add_edge(*d.sectors)
+    here = {s.id for r in ws["robots"] if r["id"] in survivors
+            for s in world.sectors if s.contains((r["x"], r["y"]))}
+    reach = set().union(*(nx.node_connected_component(g, v) for v in here)) if here else set()
+    return set(world.goal) - reach
+
+
+def _check_outcome(team: Team, end, survivors: list[int]) -> None:
+    assert end.status in ("complete", "unreachable"), end
+    if end.status == "unreachable":
+        truly = _truly_unreachable(team, survivors)
+        assert truly, f"ended unreachable {end.unreachable} but the whole goal was reachable"
+        assert set(end.unreachable) <= truly, f"{end.unreachable} named, truly {sorted(truly)}"
+
+
+def _kill_at(team: Team, victims: list[int], tick: int) -> float:
+    team.wait_stage(lambda s: s.tick >= tick, timeout=120)
+    t = time.monotonic()
+    for v in victims:
+        team.kill("agent", v)
+    return t
+
+
+@pytest.mark.parametrize("case", ["one-seeded-1", "one-seeded-2", "two-at-once", "all-but-one"])
+def test_agents_killed_in_a_12_room_office_and_the_survivors_finish(tmp_path, case):
+    world = _office(tmp_path)
+    rng = random.Random(case)
+    with Team(tmp_path, world=world) as team:
+        team.start()
+        ids = list(team.robot_ids)
+        n = {"two-at-once": 2, "all-but-one": len(ids) - 1}.get(case, 1)
+        victims = sorted(rng.sample(ids, n))
+        t_kill = _kill_at(team, victims, rng.randrange(20, 200))
+        end = team.wait_end(240)
+        survivors = [r for r in ids if r not in victims]
+        print(f"\n{case}: killed {victims} at {t_kill:.1f}; END {end.status} "
+              f"{end.unreachable} after {end.stages} stages")
+        _check_outcome(team, end, survivors)
+
+
+def test_an_agent_killed_inside_a_doorway_leaves_a_body_the_team_routes_around(tmp_path):
+    world = _office(tmp_path)
+    with Team(tmp_path, world=world, agent_args=()) as team:
+        team.start()
+        line = team.wait_for(lambda: next((ln for ln in list(team.lines)
+                                           if ln.name.startswith("agent-")
+                                           and ln.text.startswith("EVENT")
+                                           and "done vertex=d" in ln.text), None),
+                             120, "a robot inside a door")
+        victim = int(line.name.split("-")[1])
+        team.kill("agent", victim)
+        end = team.wait_end(240)
+        body = team.world_robot(victim)
+        print(f"\nagent {victim} killed in {body['vertex']}: END {end.status} {end.unreachable}")
+        assert body["vertex"].startswith("d")
+        _check_outcome(team, end, [r for r in team.robot_ids if r != victim])
+
+
+def test_the_paper_office_with_agents_2_and_3_killed_at_tick_80_ends(tmp_path):
+    """The braked body in a doorway: before, robot 1's FindDoor timed out for ever."""
+    with Team(tmp_path) as team:
+        team.start()
+        _kill_at(team, [2, 3], 80)
+        end = team.wait_end(180)
+        print(f"\nagents 2, 3 killed at tick 80: END {end.status} {end.unreachable}")
+        _check_outcome(team, end, [1])
+
+
+def test_an_agent_frozen_across_the_end_exits_within_its_lease_plus_5_s(tmp_path):
+    lease = 1.0
+    with Team(tmp_path, lease_ms=int(lease * 1000), agent_args=()) as team:
+        team.start()
+        # robot 1 waits from stage 5 on (Table 1): freeze it there, let the others finish
+        team.wait_line("agent", 1, lambda t: t.startswith("ACT") and "action=W()" in t, 120)
+        team.signal("agent", 1, signal.SIGSTOP)
+        end = team.wait_end(120)
+        assert end.status == "complete"
+        time.sleep(lease + 1.0)  # well past the end and the lease
+        t_cont = team.signal("agent", 1, signal.SIGCONT)
+        child = team.child("agent", 1)
+        code = child.proc.wait(timeout=lease + 5.0 + 5.0)
+        took = time.monotonic() - t_cont
+        print(f"\nfrozen agent woke {took:.2f} s before exiting with {code}")
+        assert code == 0 and took <= lease + 5.0
+        acted = [x for x in team.lines if x.name == "agent-1" and x.t > t_cont
+                 and x.text.startswith(("ACT", "EVENT"))]
+        assert acted == [], "the agent acted on a stage after the end"

@@ -1,0 +1,292 @@
+"""Contention and failures beyond the paper: parking, doors shared one side at a time,
+commitment, bodies, failures learned by their own evidence (docs/protocol.md)."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+
+import pytest
+
+from agent.parking import DOOR_CLEAR, PORTAL_CLEAR, ROBOT_CLEAR, park_spots
+from coordinator.state import MAX_TRIES, CoordinatorState, NewStage
+from shared.core.actions import FD, GT, TD, WAIT, Action
+from shared.core.contention import blocking_doors, edge_failures, share_doors
+from shared.core.model import TRIES, Model
+from shared.core.planners import Planner
+from shared.core.quant import qpos
+from shared.core.stage import Body, Member, StageInput
+from shared.core.worldfile import load_world, parse_world
+from shared.wire.messages import Event, Pose
+from tests.unit.test_coordinator import pose, stages, world  # noqa: F401 (fixture)
+
+pytestmark = pytest.mark.timeout(60)
+
+# a corridor of two parts (c1 | c2, an open shared wall at x = 4) and a room r above c2
+CORRIDOR = {
+    "format": "nashteam-world", "version": 1, "name": "corridor",
+    "workspace": {"width": 8.0, "height": 6.0},
+    "parameters": {"a": 3.0, "R": 20.0, "door_radius": 0.5, "robot_diameter": 0.55},
+    "sectors": [
+        {"id": "c1", "kind": "corridor", "rect": [0, 0, 4, 2]},
+        {"id": "c2", "kind": "corridor", "rect": [4, 0, 8, 2]},
+        {"id": "r", "rect": [4, 2, 8, 6]},
+    ],
+    "links": [["c1", "c2"]],
+    "doors": [{"id": "d", "centre": [6, 2], "open_probability": 0.9, "sectors": ["c2", "r"]}],
+    "robots": [
+        {"id": 1, "start": "c1", "position": [1.0, 1.0]},
+        {"id": 2, "start": "c2", "position": [7.0, 1.0]},
+        {"id": 3, "start": "c2", "position": [5.0, 0.6]},
+    ],
+    "goal": "all",
+}
+
+
+@pytest.fixture
+def corridor():
+    return parse_world(json.dumps(CORRIDOR), "corridor")
+
+
+def _stage(world, members, **kw) -> StageInput:
+    first = StageInput.initial(world)
+    return dataclasses.replace(first, members=tuple(members), **kw)
+
+
+# ---- parking ----------------------------------------------------------------------
+
+def test_a_robot_waiting_in_an_opening_parks_clear_of_it_and_of_the_others(corridor):
+    m = Model(corridor)
+    r = corridor.params.robot_diameter / 2
+    # robot 1 has just crossed the portal x = 4 (GoTo done on its first tick in c2)
+    st = _stage(corridor, [Member.at(1, "c2", (4.1, 1.0)), Member.at(2, "c2", (7.0, 1.0)),
+                           Member.at(3, "c2", (5.0, 0.6))])
+    spots = park_spots(m, st, (WAIT, WAIT, WAIT))
+    p = spots[1]
+    assert p is not None and p[0] - 4.0 >= r + PORTAL_CLEAR - 1e-9
+    assert math.hypot(p[0] - 6.0, p[1] - 2.0) >= 0.5 + r + DOOR_CLEAR - 1e-9
+    for other in (2, 3):
+        q = spots[other] or st.members[other - 1].position
+        assert math.hypot(p[0] - q[0], p[1] - q[1]) >= 2 * r + ROBOT_CLEAR - 1e-9
+    # it parks at a side wall, out of the corridor's lane
+    assert min(p[1], 2.0 - p[1]) < 0.5
+
+
+def test_a_robot_standing_clear_stays_and_two_parkers_never_share_a_spot(corridor):
+    m = Model(corridor)
+    st = _stage(corridor, [Member.at(1, "c2", (4.05, 0.9)), Member.at(2, "c2", (4.05, 1.2)),
+                           Member.at(3, "c2", (7.2, 0.5))])
+    spots = park_spots(m, st, (WAIT, WAIT, WAIT))
+    assert spots[3] is None  # clear of the portal and the door already
+    a, b = spots[1], spots[2]
+    assert a is not None and b is not None and math.hypot(a[0] - b[0], a[1] - b[1]) > 0.5
+    assert park_spots(m, st, (WAIT, WAIT, WAIT)) == spots  # deterministic
+
+
+def test_a_moving_robot_gets_no_spot_and_a_robot_in_a_door_stays(corridor):
+    m = Model(corridor)
+    st = _stage(corridor, [Member.at(1, "c1", (3.9, 1.0)), Member.at(2, "d", (6.0, 2.0)),
+                           Member.at(3, "c2", (5.0, 0.6))])
+    acts = (Action(GT, m.index["c2"]), WAIT, WAIT)
+    spots = park_spots(m, st, acts)
+    assert 1 not in spots and spots[2] is None
+
+
+# ---- one side at a time through a door ----------------------------------------------
+
+def test_robots_meeting_in_a_door_pass_one_side_at_a_time(corridor):
+    m = Model(corridor)
+    d, c2, r = m.index["d"], m.index["c2"], m.index["r"]
+    # robot 1 in the door going down into c2, robot 2 in c2 heading for the door
+    st = _stage(corridor, [Member.at(1, "d", (6.0, 2.1)), Member.at(2, "c2", (6.2, 0.8)),
+                           Member.at(3, "c2", (5.0, 0.6))])
+    acts = (Action(TD, c2), Action(FD, d), WAIT)
+    assert share_doors(m, st, [d, c2, c2], acts) == (Action(TD, c2), WAIT, WAIT)
+    # the same direction is no contention
+    acts = (Action(TD, r), Action(FD, d), WAIT)
+    assert share_doors(m, st, [d, c2, c2], acts) == acts
+
+
+def test_from_both_sides_the_nearer_goes_first_and_a_robot_at_rest_in_a_door_is_sent_out(corridor):
+    m = Model(corridor)
+    d, c2, r = m.index["d"], m.index["c2"], m.index["r"]
+    st = _stage(corridor, [Member.at(1, "r", (6.0, 3.5)), Member.at(2, "c2", (6.0, 1.0)),
+                           Member.at(3, "c1", (1.0, 1.0))])
+    acts = (Action(FD, d), Action(FD, d), WAIT)
+    assert share_doors(m, st, [r, c2, m.index["c1"]], acts) == (WAIT, Action(FD, d), WAIT)
+    st = _stage(corridor, [Member.at(1, "d", (6.0, 2.0)), Member.at(2, "c2", (6.0, 1.0)),
+                           Member.at(3, "c1", (1.0, 1.0))])
+    out = share_doors(m, st, [d, c2, m.index["c1"]], (WAIT, Action(FD, d), WAIT))
+    assert out == (Action(TD, r), Action(FD, d), WAIT)
+
+
+def test_the_paper_office_never_shares_a_door_so_table1_is_the_game_unchanged():
+    from shared.core.logsim import simulate
+
+    world = load_world("paper-office")
+    for mode in ("sync", "event"):
+        for rec in simulate(world, mode).stages:
+            assert rec.cost is not None or rec.status == "stall"
+
+
+# ---- commitment -----------------------------------------------------------------
+
+def test_a_robot_is_not_sent_straight_back_where_it_came_from_when_nothing_changed(corridor):
+    """The corridor-portal hop: a robot standing on the portal it just crossed has a free
+    GoTo back; with `came_from` the replicas do not give it."""
+    planner = Planner(corridor)
+    m = planner.model()
+    on_portal = Member.at(1, "c2", (4.0, 1.0))
+    st = _stage(corridor, [on_portal], visited=("c1",), goal=("c1", "c2", "r"))
+    st = dataclasses.replace(st, members=(dataclasses.replace(on_portal, came_from="c1"),))
+    game = planner.game(st)[1]
+    assert all(o.action.target != m.index["c1"] for o in game.options[0])
+    plan = planner.plan(st)
+    assert plan.actions[0] != Action(GT, m.index["c1"])
+
+
+def test_the_coordinator_marks_where_a_robot_came_from_only_when_nothing_else_changed(world):
+    s = CoordinatorState(world, "t", 2)
+    s.on_worldsim(True, 0.0)
+    for r in (1, 2):
+        s.on_join(str(r), 0.0)
+        s.on_pose(pose(r), 0.0, r)
+    first = s.current.input
+    # robot 2 pushed into door d23 (no visit, no belief or membership change)
+    s.on_pose(pose(1, tick=2), 0.0, 1)
+    s.on_pose(pose(2, vertex="d23", x=7.9, y=2.0, tick=2), 0.0, 2)
+    ev = Event(sender="2", robot=2, epoch=1, stage=first.stage, event="vertex", vertex="d23",
+               x_um=qpos(7.9), y_um=qpos(2.0), tick=2)
+    nxt = stages(s.on_event(ev, 0.0, 2))[0].input
+    assert [m.came_from for m in nxt.members] == ["", "s2"]
+    # robot 2 slips back into s2 while robot 1 sees d12 closed: the belief changes, so the
+    # stage brings something new and nothing is banned
+    s.on_pose(pose(1, tick=3), 0.0, 1)
+    s.on_pose(pose(2, vertex="s2", x=7.3, y=2.0, tick=3), 0.0, 2)
+    ev = Event(sender="1", robot=1, epoch=1, stage=nxt.stage, event="failed", vertex="s1",
+               x_um=qpos(1.0), y_um=qpos(1.0), reason="door closed", door="d12", tick=3,
+               target="d12")
+    out = stages(s.on_event(ev, 0.0, 1))[0].input
+    assert out.beliefs != nxt.beliefs and all(m.came_from == "" for m in out.members)
+
+
+# ---- bodies -----------------------------------------------------------------------
+
+def test_a_body_in_a_doorway_closes_the_door_until_it_is_seen_out(corridor):
+    """The braked body in a doorway: robot 3's agent died inside door d."""
+    planner = Planner(corridor)
+    st = _stage(corridor, [Member.at(1, "c2", (5.0, 1.0))], visited=("c1", "c2"),
+                bodies=(Body(3, qpos(6.0), qpos(2.1)),))
+    assert blocking_doors(corridor, st) == ("d",)
+    assert ("c2", "d", TRIES) in edge_failures(corridor, st)
+    plan = planner.plan(st)
+    assert plan.status == "unreachable" and plan.unreachable == ("r",)
+    clear = dataclasses.replace(st, bodies=(Body(3, qpos(7.5), qpos(0.5)),))
+    assert blocking_doors(corridor, clear) == ()
+    assert planner.plan(clear).actions[0] == Action(FD, planner.model().index["d"])
+
+
+def test_the_coordinator_carries_dead_robots_as_bodies_and_ends_unreachable_behind_one(world):
+    s = CoordinatorState(world, "t", 3)
+    s.on_worldsim(True, 0.0)
+    for r in (1, 2, 3):
+        s.on_join(str(r), 0.0)
+        s.on_pose(pose(r), 0.0, r)
+    # robot 3 dies in a corner of s1: a body, out of everyone's way
+    s.on_pose(pose(3, x=0.5, y=3.5, tick=2), 0.0, 3)
+    st = stages(s.on_leave("3", 0.0))[0].input
+    assert [b.robot for b in st.bodies] == [3] and [m.robot for m in st.members] == [1, 2]
+    assert st.bodies[0].position == pytest.approx((0.5, 3.5))
+    # robot 2 dies inside d23, the only way to s3: nothing left to explore with
+    s.on_pose(pose(2, vertex="d23", x=8.0, y=2.0, tick=3), 0.0, 2)
+    assert stages(s.on_leave("2", 0.0)) == []
+    assert s.ended.end.status == "unreachable" and s.ended.end.unreachable == ("s3",)
+
+
+# ---- failures learned from evidence ------------------------------------------------
+
+def _timeout(s, robot, target, tick, x=1.0, y=1.0):
+    cur = s.current.input
+    for r in (m.robot for m in cur.members):
+        if r != robot:
+            s.on_pose(pose(r, tick=tick), 0.0, r)
+    s.on_pose(pose(robot, tick=tick, x=x, y=y), 0.0, robot)
+    ev = Event(sender=str(robot), robot=robot, epoch=cur.epoch, stage=cur.stage,
+               event="failed", vertex=cur.members[robot - 1].vertex, x_um=qpos(x),
+               y_um=qpos(y), reason="timeout", tick=tick, target=target)
+    return [o for o in s.on_event(ev, 0.0, robot) if isinstance(o, NewStage)]
+
+
+def test_a_repeated_timeout_weighs_then_excludes_its_edge_and_the_run_ends_unreachable(world):
+    s = CoordinatorState(world, "t", 1)
+    s.on_worldsim(True, 0.0)
+    s.on_join("1", 0.0)
+    s.on_pose(pose(1), 0.0, 1)
+    counts = [_timeout(s, 1, "d12", tick=2 + k)[0].input.blocked for k in range(TRIES - 1)]
+    assert counts == [(("s1", "d12", 1),), (("s1", "d12", 2),)]
+    m = Planner(world).model_for(s.current.input)
+    assert m.edges[(m.index["s1"], m.index["d12"])].factor == pytest.approx(
+        3 * Model(world).edges[(m.index["s1"], m.index["d12"])].factor)
+    # the third timeout leaves the only route out: no route left, the run ends and names them
+    assert _timeout(s, 1, "d12", tick=10) == []
+    assert s.ended.end.status == "unreachable" and s.ended.end.unreachable == ("s2", "s3")
+
+
+def test_a_crossing_restores_an_edge_until_it_failed_max_tries_times(world):
+    s = CoordinatorState(world, "t", 1)
+    s.on_worldsim(True, 0.0)
+    s.on_join("1", 0.0)
+    s.on_pose(pose(1), 0.0, 1)
+    tick = 2
+    for _ in range(MAX_TRIES // (TRIES - 1)):
+        for _ in range(TRIES - 1):
+            _timeout(s, 1, "d12", tick)
+            tick += 1
+        s.on_pose(pose(1, vertex="d12", x=3.9, y=2.0, tick=tick), 0.0, 1)  # seen crossing
+        s.on_pose(pose(1, tick=tick + 1), 0.0, 1)
+        tick += 2
+        if s.tries[("s1", "d12")] < MAX_TRIES:
+            assert s.failures.get(("s1", "d12"), 0) == 0
+    assert s.tries[("s1", "d12")] == MAX_TRIES and s.failures[("s1", "d12")] == TRIES - 1
+
+
+def test_a_closed_door_seen_with_a_robot_in_it_is_a_robot_not_a_closed_door(world):
+    s = CoordinatorState(world, "t", 2)
+    s.on_worldsim(True, 0.0)
+    for r in (1, 2):
+        s.on_join(str(r), 0.0)
+        s.on_pose(pose(r), 0.0, r)
+    cur = s.current.input
+    s.on_pose(pose(2, vertex="d12", x=4.1, y=2.0, tick=2), 0.0, 2)  # robot 2 in the door
+    s.on_pose(pose(1, tick=2), 0.0, 1)
+    ev = Event(sender="1", robot=1, epoch=1, stage=cur.stage, event="failed", vertex="s1",
+               x_um=qpos(1.0), y_um=qpos(1.0), reason="door closed", door="d12", tick=2,
+               target="d12")
+    nxt = stages(s.on_event(ev, 0.0, 1))[0].input
+    assert dict(nxt.beliefs)["d12"] == dict(cur.beliefs)["d12"]
+    assert nxt.blocked == (("s1", "d12", 1),)
+    # with the door empty the same report lowers the belief
+    s.on_pose(pose(2, vertex="s2", x=6.0, y=1.0, tick=3), 0.0, 2)
+    s.on_pose(pose(1, tick=3), 0.0, 1)
+    ev = dataclasses.replace(ev, stage=nxt.stage, tick=3)
+    nxt2 = stages(s.on_event(ev, 0.0, 1))[0].input
+    assert dict(nxt2.beliefs)["d12"] < dict(nxt.beliefs)["d12"]
+
+
+def test_an_event_stage_waits_for_every_members_pose_of_its_tick(world):
+    s = CoordinatorState(world, "t", 2)
+    s.on_worldsim(True, 0.0)
+    for r in (1, 2):
+        s.on_join(str(r), 0.0)
+        s.on_pose(pose(r), 0.0, r)
+    cur = s.current.input
+    s.on_pose(pose(1, tick=5, x=1.5), 0.0, 1)
+    ev = Event(sender="1", robot=1, epoch=1, stage=cur.stage, event="done", vertex="s1",
+               x_um=qpos(1.5), y_um=qpos(1.0), tick=5, target="s1")
+    assert stages(s.on_event(ev, 0.0, 1)) == []  # robot 2's pose is of tick 1
+    s.on_pose(pose(2, tick=4, x=5.4), 0.0, 2)
+    assert s.current.input is cur
+    out = stages(s.on_pose(pose(2, tick=5, x=5.5), 0.0, 2))
+    assert len(out) == 1 and out[0].tick == 5
+    assert out[0].input.members[1].position[0] == pytest.approx(5.5)
