@@ -63,97 +63,145 @@ def generate(rooms: int, seed: int, robots: int = 3, *, columns: int | None = No
     rng = random.Random(seed)
     cols = columns or min(12, max(1, math.ceil(rooms / 2)))
     blocks = math.ceil(rooms / (2 * cols))
-    east = blocks > 1
-    x0 = _SPINE_W
-    width = x0 + cols * _ROOM_W + (_SPINE_W if east else 0.0)
-    height = blocks * _BLOCK_H
-    r = door_radius
-    sectors: list[Sector] = []
-    doors: list[Door] = []
-    links: list[tuple[str, str]] = []
-    sym_clutter = round(rng.randint(0, int(round(clutter * 10))) / 10, 1) if symmetric else 0.0
-
-    def sector(kind: str, rect: tuple[float, float, float, float], c: float) -> Sector:
-        sid = f"s{len(sectors) + 1}"
-        prefix = "R" if kind == "room" else "C"
-        s = Sector(sid, f"{prefix}{len(sectors) + 1}", kind, *rect, c)
-        sectors.append(s)
-        return s
-
-    def door(a_: Sector, b_: Sector, centre: Point) -> None:
-        if symmetric:
-            o = 1.0
-        elif rng.random() < low_open:
-            o = rng.choice((0.2, 0.3))
-        else:
-            o = rng.choice((1.0, 1.0, 1.0, 0.9))
-        k = len(doors) + 1
-        doors.append(Door(f"d{k}", f"D{k}", centre.x, centre.y, r, o, (a_.id, b_.id)))
-
-    def along(lo: float, hi: float) -> float:
-        # a door centre on a wall [lo, hi], at least 1.2 m from its ends (0.1 m grid)
-        if symmetric:
-            return (lo + hi) / 2.0
-        n = int(round((hi - lo - 2.4) * 10))
-        return round(lo + 1.2 + rng.randint(0, max(0, n)) / 10.0, 6)
-
-    made = 0
-    north_rows: list[list[Sector | None]] = []
-    south_rows: list[list[Sector | None]] = []
-    spine_w: list[Sector] = []
-    spine_e: list[Sector] = []
-    for b in range(blocks):
-        yb = b * _BLOCK_H
-        yc = yb + _ROOM_H  # corridor's south wall
-        spine_w.append(sector("corridor", (0.0, yb, x0, yb + _BLOCK_H), 0.0))
-        parts = [sector("corridor", (x0 + k * _ROOM_W, yc, x0 + (k + 1) * _ROOM_W, yc + _CORR_H), 0.0)
-                 for k in range(cols)]
-        links.append((spine_w[-1].id, parts[0].id))
-        links += [(p.id, q.id) for p, q in zip(parts, parts[1:])]
-        if east:
-            spine_e.append(sector("corridor", (width - _SPINE_W, yb, width, yb + _BLOCK_H), 0.0))
-            links.append((parts[-1].id, spine_e[-1].id))
-        for side in ("south", "north"):
-            row: list[Sector | None] = []
-            for k in range(cols):
-                if made >= rooms:
-                    row.append(None)
-                    continue
-                made += 1
-                xa, xb = x0 + k * _ROOM_W, x0 + (k + 1) * _ROOM_W
-                rect = ((xa, yb, xb, yc) if side == "south"
-                        else (xa, yc + _CORR_H, xb, yb + _BLOCK_H))
-                c = sym_clutter if symmetric else round(
-                    rng.randint(0, int(round(clutter * 10))) / 10, 1)
-                room = sector("room", rect, c)
-                row.append(room)
-                wall_y = yc if side == "south" else yc + _CORR_H
-                door(room, parts[k], Point(along(xa, xb), wall_y))
-            (south_rows if side == "south" else north_rows).append(row)
-            if not symmetric:
-                for k in range(cols - 1):
-                    left, right = row[k], row[k + 1]
-                    if left is None or right is None or rng.random() >= second_door:
-                        continue
-                    # on the shared vertical wall, clear of its ends (0.1 m grid)
-                    lo, hi = left.ymin + r + 0.1, left.ymax - r - 0.1
-                    y = lo + rng.randint(0, max(0, int(round((hi - lo) * 10)))) / 10.0
-                    door(left, right, Point(left.xmax, round(y, 6)))
+    width = _SPINE_W + cols * _ROOM_W + (_SPINE_W if blocks > 1 else 0.0)
+    office = _Office(rng, symmetric=symmetric, low_open=low_open, clutter=clutter,
+                     door_radius=door_radius)
+    office.add_blocks(rooms, cols, blocks, width, second_door)
     if back_door > 0.0 and not symmetric:
-        for north, south in zip(north_rows, south_rows[1:]):
-            for a_, b_ in zip(north, south):
-                if a_ is None or b_ is None or rng.random() >= back_door:
-                    continue
-                door(a_, b_, Point(along(a_.xmin, a_.xmax), a_.ymax))
-    links += [(p.id, q.id) for p, q in zip(spine_w, spine_w[1:])]
-    links += [(p.id, q.id) for p, q in zip(spine_e, spine_e[1:])]
+        office.add_back_doors(back_door)
+    sectors, doors, links = office.sectors, office.doors, office.links
     starts = _place(rng, sectors, doors, links, robots, same_sector, robot_diameter)
     params = Params(a=a, reward=reward, robot_diameter=robot_diameter, portal_clearance=0.5)
-    return World(name=name or f"office-{rooms}r-s{seed}", width=width, height=height,
+    return World(name=name or f"office-{rooms}r-s{seed}", width=width, height=blocks * _BLOCK_H,
                  sectors=tuple(sectors), doors=tuple(doors), links=tuple(links),
                  robots=tuple(starts), goal=tuple(s.id for s in sectors), params=params,
                  description=f"generated office: {rooms} rooms, {blocks} corridor(s) of "
                              f"{cols} parts, seed {seed}")
+
+
+class _Office:
+    """An office being built: sectors, doors and links in file order, all drawn from one rng."""
+
+    def __init__(self, rng: random.Random, *, symmetric: bool, low_open: float, clutter: float,
+                 door_radius: float):
+        self.rng = rng
+        self.symmetric = symmetric
+        self.low_open = low_open
+        self.clutter = clutter
+        self.door_radius = door_radius
+        self.sectors: list[Sector] = []
+        self.doors: list[Door] = []
+        self.links: list[tuple[str, str]] = []
+        self.south_rows: list[list[Sector | None]] = []  # one per block, None past the last room
+        self.north_rows: list[list[Sector | None]] = []
+        self._sym_clutter = self._draw_clutter() if symmetric else 0.0
+
+    def add_blocks(self, rooms: int, cols: int, blocks: int, width: float,
+                   second_door: float) -> None:
+        """The corridor blocks south to north with their rooms, and the spines joining them."""
+        spine_w: list[Sector] = []
+        spine_e: list[Sector] = []
+        for b in range(blocks):
+            west, parts, east = self._corridor(b, cols, width, blocks > 1)
+            spine_w.append(west)
+            if east is not None:
+                spine_e.append(east)
+            for i, side in enumerate(("south", "north")):
+                # rooms fill the rows in order, south then north of each block
+                present = min(cols, max(0, rooms - (2 * b + i) * cols))
+                row = self._rooms(b, side, parts, present)
+                (self.south_rows if side == "south" else self.north_rows).append(row)
+                if not self.symmetric:
+                    self._second_doors(row, second_door)
+        self.links += _chain(spine_w) + _chain(spine_e)
+
+    def add_back_doors(self, p: float) -> None:
+        """With probability p, a door from each north room into the room behind it, next block."""
+        for north, south in zip(self.north_rows, self.south_rows[1:]):
+            for a, b in zip(north, south):
+                if a is None or b is None or self.rng.random() >= p:
+                    continue
+                self._door(a, b, Point(self._along(a.xmin, a.xmax), a.ymax))
+
+    def _corridor(self, b: int, cols: int, width: float,
+                  east: bool) -> tuple[Sector, list[Sector], Sector | None]:
+        """Block b's west spine part, corridor parts and east spine part, linked in a row."""
+        yb = b * _BLOCK_H
+        yc = yb + _ROOM_H
+        west = self._sector("corridor", (0.0, yb, _SPINE_W, yb + _BLOCK_H), 0.0)
+        parts = [self._sector("corridor", (_SPINE_W + k * _ROOM_W, yc,
+                                           _SPINE_W + (k + 1) * _ROOM_W, yc + _CORR_H), 0.0)
+                 for k in range(cols)]
+        self.links += [(west.id, parts[0].id)] + _chain(parts)
+        if not east:
+            return west, parts, None
+        spine = self._sector("corridor", (width - _SPINE_W, yb, width, yb + _BLOCK_H), 0.0)
+        self.links.append((parts[-1].id, spine.id))
+        return west, parts, spine
+
+    def _rooms(self, b: int, side: str, parts: list[Sector],
+               present: int) -> list[Sector | None]:
+        """Block b's first `present` rooms on one side, each with a door onto its corridor part."""
+        yb = b * _BLOCK_H
+        yc = yb + _ROOM_H  # the corridor's south wall
+        wall_y = yc if side == "south" else yc + _CORR_H
+        row: list[Sector | None] = []
+        for k, part in enumerate(parts):
+            if k >= present:
+                row.append(None)
+                continue
+            xa, xb = _SPINE_W + k * _ROOM_W, _SPINE_W + (k + 1) * _ROOM_W
+            rect = ((xa, yb, xb, yc) if side == "south"
+                    else (xa, yc + _CORR_H, xb, yb + _BLOCK_H))
+            c = self._sym_clutter if self.symmetric else self._draw_clutter()
+            room = self._sector("room", rect, c)
+            row.append(room)
+            self._door(room, part, Point(self._along(xa, xb), wall_y))
+        return row
+
+    def _second_doors(self, row: list[Sector | None], p: float) -> None:
+        """With probability p, a door from each room of the row to its east neighbour."""
+        r = self.door_radius
+        for left, right in zip(row, row[1:]):
+            if left is None or right is None or self.rng.random() >= p:
+                continue
+            # on the shared vertical wall, clear of its ends (0.1 m grid)
+            lo, hi = left.ymin + r + 0.1, left.ymax - r - 0.1
+            y = lo + self.rng.randint(0, max(0, int(round((hi - lo) * 10)))) / 10.0
+            self._door(left, right, Point(left.xmax, round(y, 6)))
+
+    def _sector(self, kind: str, rect: tuple[float, float, float, float], c: float) -> Sector:
+        n = len(self.sectors) + 1
+        s = Sector(f"s{n}", f"{'R' if kind == 'room' else 'C'}{n}", kind, *rect, c)
+        self.sectors.append(s)
+        return s
+
+    def _door(self, a: Sector, b: Sector, centre: Point) -> None:
+        if self.symmetric:
+            o = 1.0
+        elif self.rng.random() < self.low_open:
+            o = self.rng.choice((0.2, 0.3))
+        else:
+            o = self.rng.choice((1.0, 1.0, 1.0, 0.9))
+        k = len(self.doors) + 1
+        self.doors.append(Door(f"d{k}", f"D{k}", centre.x, centre.y, self.door_radius, o,
+                               (a.id, b.id)))
+
+    def _along(self, lo: float, hi: float) -> float:
+        """A door centre on a wall [lo, hi], at least 1.2 m from its ends (0.1 m grid)."""
+        if self.symmetric:
+            return (lo + hi) / 2.0
+        n = int(round((hi - lo - 2.4) * 10))
+        return round(lo + 1.2 + self.rng.randint(0, max(0, n)) / 10.0, 6)
+
+    def _draw_clutter(self) -> float:
+        """A clutter coefficient from {0, 0.1, ..., clutter}."""
+        return round(self.rng.randint(0, int(round(self.clutter * 10))) / 10, 1)
+
+
+def _chain(sectors: list[Sector]) -> list[tuple[str, str]]:
+    """Links joining each sector to the next."""
+    return [(p.id, q.id) for p, q in zip(sectors, sectors[1:])]
 
 
 def _place(rng: random.Random, sectors: list[Sector], doors: list[Door],
