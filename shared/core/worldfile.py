@@ -15,7 +15,7 @@ import re
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
-from typing import Any
+from typing import Any, Iterator
 
 from shared.core.world import Door, Params, Point, RobotStart, Sector, World, Wall, shared_wall
 
@@ -363,11 +363,7 @@ class _Parser:
         if not arr and "sectors" in doc and isinstance(doc["sectors"], list):
             self.err("$.sectors", "is empty", "list at least one sector")
         out: dict[str, Sector] = {}
-        for i, s in enumerate(arr):
-            p = f"$.sectors[{i}]"
-            if self.check(s, p, "object") is None:
-                continue
-            self.unknown_keys(s, p, _SECTOR_KEYS)
+        for i, p, s in self.objects(arr, "sectors", _SECTOR_KEYS):
             sid = self.ident(s, "id", p)
             name = self.field(s, "name", p, "string", required=False, default=sid)
             kind = self.field(s, "kind", p, "string", required=False, default="room")
@@ -422,69 +418,94 @@ class _Parser:
             return None
         return box
 
+    def objects(self, arr: list, table: str,
+                known: tuple[str, ...]) -> Iterator[tuple[int, str, dict]]:
+        """(i, path, entry) per object in $.table; other entries and unknown keys become issues."""
+        for i, v in enumerate(arr):
+            p = f"$.{table}[{i}]"
+            if self.check(v, p, "object") is None:
+                continue
+            self.unknown_keys(v, p, known)
+            yield i, p, v
+
     def doors(self, doc: dict, sectors: dict[str, Sector], default_r: float,
               params: Params) -> list[Door]:
         arr = self.field(doc, "doors", "$", "array", required=False, default=[]) or []
         out: list[Door] = []
         at: dict[str, int] = {}  # door id -> index in $.doors
-        for i, d in enumerate(arr):
-            p = f"$.doors[{i}]"
-            if self.check(d, p, "object") is None:
-                continue
-            self.unknown_keys(d, p, _DOOR_KEYS)
+        for i, p, d in self.objects(arr, "doors", _DOOR_KEYS):
             did = self.ident(d, "id", p)
             name = self.field(d, "name", p, "string", required=False, default=did)
             c = self.field(d, "centre", p, "array")
             centre = self.point(c, f"{p}.centre") if c is not None else None
-            r = self.field(d, "radius", p, "number", required=False, default=default_r)
-            o = self.field(d, "open_probability", p, "number")
-            if r is not None and not 0 < r <= _MAX_METRES:
-                self.err(f"{p}.radius", f"is {r:g}", "give a positive radius in metres")
-                r = None
-            elif r is not None and params.robot_diameter >= 2 * r:
-                self.err(f"{p}.radius", f"a door of radius {r:g} m is too narrow for a robot of "
-                         f"{params.robot_diameter:g} m", f"give a radius above "
-                         f"{params.robot_diameter / 2:g} m")
-                r = None
-            if o is not None and not 0.0 < o <= 1.0:
-                self.err(f"{p}.open_probability", f"is {o:g}",
-                         "give a probability in (0, 1] (a door never open is no door)")
-                o = None
+            r, o = self.door_disc(d, p, default_r, params)
             pair = self.pair(d, p, sectors)
             if did is not None:
-                if did in sectors:
-                    self.err(f"{p}.id", f"id {did!r} is already used by "
-                             f"$.sectors[{self.sector_at[did]}]",
-                             "give every sector and door its own id")
-                    did = None
-                elif self.unique(did, i, p, "door id", at, "doors",
-                                 "give every sector and door its own id"):
-                    self.door_ids.add(did)
-                else:
-                    did = None
+                did = self.door_id(did, i, p, at, sectors)
             if None in (did, centre, r, o, pair):
                 continue
-            wall = shared_wall(sectors[pair[0]], sectors[pair[1]])
-            if wall is None:
-                self.err(f"{p}.sectors", f"sectors {pair[0]!r} and {pair[1]!r} share no wall",
-                         "a door must join two sectors that touch along a wall")
-                continue
-            if not wall.contains(centre, tol=_GEOM_TOL):
-                self.err(f"{p}.centre", f"({centre.x:g}, {centre.y:g}) is not on the wall "
-                         f"{pair[0]!r} and {pair[1]!r} share ({_wall_text(wall)})",
-                         "put the door centre on that wall")
-                continue
-            if not self.door_fits(p, d, centre, r, wall, pair, sectors):
+            if not self.door_placed(p, d, centre, r, pair, sectors):
                 continue
             out.append(Door(did, name or did, centre.x, centre.y, r, o, pair))
-        for k, a in enumerate(out):
-            for b in out[k + 1:]:
+        self.door_overlaps(out, at)
+        return out
+
+    def door_disc(self, d: dict, p: str, default_r: float,
+                  params: Params) -> tuple[float | None, float | None]:
+        """The door's radius and open probability, each None with an issue if unusable."""
+        r = self.field(d, "radius", p, "number", required=False, default=default_r)
+        o = self.field(d, "open_probability", p, "number")
+        if r is not None and not 0 < r <= _MAX_METRES:
+            self.err(f"{p}.radius", f"is {r:g}", "give a positive radius in metres")
+            r = None
+        elif r is not None and params.robot_diameter >= 2 * r:
+            self.err(f"{p}.radius", f"a door of radius {r:g} m is too narrow for a robot of "
+                     f"{params.robot_diameter:g} m", f"give a radius above "
+                     f"{params.robot_diameter / 2:g} m")
+            r = None
+        if o is not None and not 0.0 < o <= 1.0:
+            self.err(f"{p}.open_probability", f"is {o:g}",
+                     "give a probability in (0, 1] (a door never open is no door)")
+            o = None
+        return r, o
+
+    def door_id(self, did: str, i: int, p: str, at: dict[str, int],
+                sectors: dict[str, Sector]) -> str | None:
+        """Claim `did` for $.doors[i]; None, with an issue, if a sector or door has it."""
+        if did in sectors:
+            self.err(f"{p}.id", f"id {did!r} is already used by $.sectors[{self.sector_at[did]}]",
+                     "give every sector and door its own id")
+            return None
+        if not self.unique(did, i, p, "door id", at, "doors",
+                           "give every sector and door its own id"):
+            return None
+        self.door_ids.add(did)
+        return did
+
+    def door_placed(self, p: str, d: dict, centre: Point, r: float, pair: tuple[str, str],
+                    sectors: dict[str, Sector]) -> bool:
+        """Whether the door's disc sits on the wall its two sectors share; an issue if not."""
+        wall = shared_wall(sectors[pair[0]], sectors[pair[1]])
+        if wall is None:
+            self.err(f"{p}.sectors", f"sectors {pair[0]!r} and {pair[1]!r} share no wall",
+                     "a door must join two sectors that touch along a wall")
+            return False
+        if not wall.contains(centre, tol=_GEOM_TOL):
+            self.err(f"{p}.centre", f"({centre.x:g}, {centre.y:g}) is not on the wall "
+                     f"{pair[0]!r} and {pair[1]!r} share ({_wall_text(wall)})",
+                     "put the door centre on that wall")
+            return False
+        return self.door_fits(p, d, centre, r, wall, pair, sectors)
+
+    def door_overlaps(self, doors: list[Door], at: dict[str, int]) -> None:
+        """An issue for each door whose disc overlaps an earlier door's."""
+        for k, a in enumerate(doors):
+            for b in doors[k + 1:]:
                 gap = math.hypot(a.cx - b.cx, a.cy - b.cy)
                 if gap < a.radius + b.radius - _GEOM_TOL:
                     self.err(f"$.doors[{at[b.id]}].centre", f"door {b.id!r} overlaps door {a.id!r} "
                              f"(centres {gap:.3g} m apart, radii {a.radius:g} + {b.radius:g} m)",
                              "move the doors apart or shrink their radii")
-        return out
 
     def pair(self, d: dict, p: str, sectors: dict[str, Sector]) -> tuple[str, str] | None:
         ss = self.field(d, "sectors", p, "array")
@@ -531,8 +552,7 @@ class _Parser:
                 continue
             bad = [k for k, x in enumerate(ln) if x not in sectors]
             for k in bad:
-                what = "a door, not a sector" if ln[k] in self.door_ids else "not a sector id"
-                self.err(f"{p}[{k}]", f"{_short(ln[k])} is {what}", _one_of(sectors))
+                self.not_a_sector(f"{p}[{k}]", ln[k], sectors)
             if bad:
                 continue
             if ln[0] == ln[1]:
@@ -558,24 +578,11 @@ class _Parser:
             self.err("$.robots", "is empty", "list at least one robot")
         out: list[RobotStart] = []
         at: dict[int, int] = {}  # robot id -> index in $.robots
-        rad = params.robot_diameter / 2.0
-        for i, rb in enumerate(arr or []):
-            p = f"$.robots[{i}]"
-            if self.check(rb, p, "object") is None:
-                continue
-            self.unknown_keys(rb, p, _ROBOT_KEYS)
-            rid = self.field(rb, "id", p, "integer")
-            if rid is not None and not 1 <= rid <= _MAX_ROBOT_ID:
-                self.err(f"{p}.id", f"is {rid}" if abs(rid) < 10**12 else "is out of range",
-                         f"give a robot id in 1..{_MAX_ROBOT_ID}")
-                rid = None
-            if rid is not None and not self.unique(rid, i, p, "robot id", at, "robots",
-                                                   "give every robot its own id"):
-                rid = None
+        for i, p, rb in self.objects(arr or [], "robots", _ROBOT_KEYS):
+            rid = self.robot_id(rb, i, p, at)
             start = self.field(rb, "start", p, "string")
             if start is not None and start not in sectors:
-                what = "a door, not a sector" if start in self.door_ids else "not a sector id"
-                self.err(f"{p}.start", f"{_short(start)} is {what}", _one_of(sectors))
+                self.not_a_sector(f"{p}.start", start, sectors)
                 start = None
             pos = None
             if "position" in rb:
@@ -584,35 +591,60 @@ class _Parser:
                     continue
             if start is None:
                 continue
-            s = sectors[start]
-            pp = f"{p}.position" if pos is not None else f"{p}.start"
-            at_text = f"({pos.x:g}, {pos.y:g})" if pos is not None else f"the centre of {start!r}"
-            pos = pos or s.centre
-            if not s.contains(pos):
-                self.err(pp, f"{at_text} is outside sector {start!r} ({_rect_text(s)})",
-                         "give a point inside the start sector, or omit it for the centre")
-                continue
-            if not s.contains(pos, -rad + _GEOM_TOL):
-                self.err(pp, f"a robot of {params.robot_diameter:g} m at {at_text} crosses the "
-                         f"edge of sector {start!r} ({_rect_text(s)})",
-                         f"keep the point at least {rad:g} m inside the sector")
-                continue
-            door = next((dr for dr in doors if dr.contains(pos)), None)
-            if door is not None:
-                self.err(pp, f"{at_text} is inside the disc of door {door.id!r}",
-                         "start robots inside a sector, clear of door discs")
-                continue
-            if rid is None:
-                continue
-            other = next((r for r in out if math.hypot(r.position.x - pos.x, r.position.y - pos.y)
-                          < params.robot_diameter - _GEOM_TOL), None)
-            if other is not None:
-                self.err(pp, f"robot {rid} at {at_text} overlaps robot {other.id} at "
-                         f"({other.position.x:g}, {other.position.y:g})", f"start robots at least "
-                         f"{params.robot_diameter:g} m apart (give a position)")
-                continue
-            out.append(RobotStart(rid, start, pos))
+            robot = self.robot_start(p, rid, sectors[start], pos, doors, params, out)
+            if robot is not None:
+                out.append(robot)
         return sorted(out, key=lambda r: r.id)
+
+    def robot_id(self, rb: dict, i: int, p: str, at: dict[int, int]) -> int | None:
+        """The id of $.robots[i], claimed; None, with an issue, if it is bad or taken."""
+        rid = self.field(rb, "id", p, "integer")
+        if rid is not None and not 1 <= rid <= _MAX_ROBOT_ID:
+            self.err(f"{p}.id", f"is {rid}" if abs(rid) < 10**12 else "is out of range",
+                     f"give a robot id in 1..{_MAX_ROBOT_ID}")
+            return None
+        if rid is not None and not self.unique(rid, i, p, "robot id", at, "robots",
+                                               "give every robot its own id"):
+            return None
+        return rid
+
+    def robot_start(self, p: str, rid: int | None, s: Sector, pos: Point | None,
+                    doors: list[Door], params: Params,
+                    placed: list[RobotStart]) -> RobotStart | None:
+        """Robot rid at pos (default: the centre of s); None, with an issue, if it does not fit."""
+        pp = f"{p}.position" if pos is not None else f"{p}.start"
+        at_text = f"({pos.x:g}, {pos.y:g})" if pos is not None else f"the centre of {s.id!r}"
+        pos = pos or s.centre
+        rad = params.robot_diameter / 2.0
+        if not s.contains(pos):
+            self.err(pp, f"{at_text} is outside sector {s.id!r} ({_rect_text(s)})",
+                     "give a point inside the start sector, or omit it for the centre")
+            return None
+        if not s.contains(pos, -rad + _GEOM_TOL):
+            self.err(pp, f"a robot of {params.robot_diameter:g} m at {at_text} crosses the "
+                     f"edge of sector {s.id!r} ({_rect_text(s)})",
+                     f"keep the point at least {rad:g} m inside the sector")
+            return None
+        door = next((dr for dr in doors if dr.contains(pos)), None)
+        if door is not None:
+            self.err(pp, f"{at_text} is inside the disc of door {door.id!r}",
+                     "start robots inside a sector, clear of door discs")
+            return None
+        if rid is None:
+            return None
+        other = next((r for r in placed if math.hypot(r.position.x - pos.x, r.position.y - pos.y)
+                      < params.robot_diameter - _GEOM_TOL), None)
+        if other is not None:
+            self.err(pp, f"robot {rid} at {at_text} overlaps robot {other.id} at "
+                     f"({other.position.x:g}, {other.position.y:g})", f"start robots at least "
+                     f"{params.robot_diameter:g} m apart (give a position)")
+            return None
+        return RobotStart(rid, s.id, pos)
+
+    def not_a_sector(self, path: str, x: str, sectors: dict[str, Sector]) -> None:
+        """An issue for `x`, found where a sector id belongs: a door's id or no id at all."""
+        what = "a door, not a sector" if x in self.door_ids else "not a sector id"
+        self.err(path, f"{_short(x)} is {what}", _one_of(sectors))
 
     def goal(self, doc: dict, sectors: dict[str, Sector]) -> list[str]:
         g = doc.get("goal", "all")
