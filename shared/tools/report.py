@@ -83,6 +83,11 @@ def _stage_row(epoch: int, stage: int, reason: str, tick: int, data: bytes,
             "beliefs": {d: ppm / 1e6 for d, ppm in si.beliefs}}
 
 
+def _end_row(epoch: int, stage: int, status: str, visited, unreachable) -> dict:
+    return {"epoch": epoch, "stage": stage, "status": status, "visited": list(visited),
+            "unreachable": list(unreachable)}
+
+
 class _Classifier:
     """Which message a key carries, from the team's key patterns (cached per key)."""
 
@@ -111,8 +116,6 @@ class _Classifier:
 
 def load_recording(path: str | Path, world: str | None = None) -> RunData:
     """A run's report data from a recording alone."""
-    import msgpack
-
     from shared.wire.recording import iter_records
 
     warnings: list[str] = []
@@ -127,40 +130,7 @@ def load_recording(path: str | Path, world: str | None = None) -> RunData:
         if not kind or rec.kind not in ("put", "reply"):
             continue
         try:
-            if kind == "status":
-                d.statuses.append(_status_row(decode(rec.payload, Status)))
-            elif kind == "pose":
-                p = decode(rec.payload, Pose)
-                d.poses.setdefault(p.robot, {})[p.tick] = (p.t, p.x, p.y, p.vertex)
-            elif kind == "stage":
-                m = decode(rec.payload, Stage)
-                if (m.epoch, m.stage) not in seen_stages:
-                    row = _stage_row(m.epoch, m.stage, m.reason, m.tick, m.input)
-                    if row is not None:
-                        seen_stages.add((m.epoch, m.stage))
-                        d.stages.append(row)
-            elif kind == "end":
-                e = decode(rec.payload, End)
-                d.end = {"epoch": e.epoch, "stage": e.stage, "status": e.status,
-                         "visited": list(e.visited), "unreachable": list(e.unreachable)}
-            elif kind == "door":
-                ds = decode(rec.payload, DoorState)
-                d.doors[ds.door] = ds.open
-            elif kind in ("state", "world_state"):
-                snap = msgpack.unpackb(rec.payload, raw=False, strict_map_key=False)
-                if not isinstance(snap, dict):
-                    continue
-                if not d.world_name and isinstance(snap.get("world"), str):
-                    d.world_name = snap["world"]
-                if kind == "world_state":
-                    if isinstance(snap.get("boxes"), list):
-                        d.boxes = [tuple(float(v) for v in b[1:5]) for b in snap["boxes"]
-                                   if isinstance(b, list) and len(b) >= 5]
-                    if isinstance(snap.get("doors"), dict):
-                        for k, v in snap["doors"].items():
-                            d.doors.setdefault(str(k), bool(v))
-                    if isinstance(snap.get("tick_hz"), (int, float)) and snap["tick_hz"] > 0:
-                        d.tick_hz = float(snap["tick_hz"])
+            _take(d, kind, rec.payload, seen_stages)
         except (DecodeError, ValueError, TypeError, IndexError):
             continue
     d.stages.sort(key=lambda r: (r["epoch"], r["stage"]))
@@ -171,6 +141,50 @@ def load_recording(path: str | Path, world: str | None = None) -> RunData:
     d.robots = sorted(int(r) for r in meta_robots) if meta_robots else sorted(ids)
     _finish(d)
     return d
+
+
+def _take(d: RunData, kind: str, payload: bytes, seen_stages: set[tuple[int, int]]) -> None:
+    """Add one recorded message of `kind` to d; a stage only the first time it is seen."""
+    if kind == "status":
+        d.statuses.append(_status_row(decode(payload, Status)))
+    elif kind == "pose":
+        p = decode(payload, Pose)
+        d.poses.setdefault(p.robot, {})[p.tick] = (p.t, p.x, p.y, p.vertex)
+    elif kind == "stage":
+        m = decode(payload, Stage)
+        if (m.epoch, m.stage) not in seen_stages:
+            row = _stage_row(m.epoch, m.stage, m.reason, m.tick, m.input)
+            if row is not None:
+                seen_stages.add((m.epoch, m.stage))
+                d.stages.append(row)
+    elif kind == "end":
+        e = decode(payload, End)
+        d.end = _end_row(e.epoch, e.stage, e.status, e.visited, e.unreachable)
+    elif kind == "door":
+        ds = decode(payload, DoorState)
+        d.doors[ds.door] = ds.open
+    elif kind in ("state", "world_state"):
+        import msgpack
+
+        _take_snapshot(d, kind, msgpack.unpackb(payload, raw=False, strict_map_key=False))
+
+
+def _take_snapshot(d: RunData, kind: str, snap: object) -> None:
+    """The world name from a state snapshot; furniture, doors and tick rate from worldsim's."""
+    if not isinstance(snap, dict):
+        return
+    if not d.world_name and isinstance(snap.get("world"), str):
+        d.world_name = snap["world"]
+    if kind != "world_state":
+        return
+    if isinstance(snap.get("boxes"), list):
+        d.boxes = [tuple(float(v) for v in b[1:5]) for b in snap["boxes"]
+                   if isinstance(b, list) and len(b) >= 5]
+    if isinstance(snap.get("doors"), dict):
+        for k, v in snap["doors"].items():
+            d.doors.setdefault(str(k), bool(v))
+    if isinstance(snap.get("tick_hz"), (int, float)) and snap["tick_hz"] > 0:
+        d.tick_hz = float(snap["tick_hz"])
 
 
 def load_run_dir(run_dir: str | Path, world=None) -> RunData:
@@ -203,8 +217,7 @@ def load_run_dir(run_dir: str | Path, world=None) -> RunData:
             if row is not None:
                 stages.append(row)
         elif r.get("type") == "end":
-            end = {"epoch": r["epoch"], "stage": r["stage"], "status": r["status"],
-                   "visited": list(r["visited"]), "unreachable": list(r["unreachable"])}
+            end = _end_row(r["epoch"], r["stage"], r["status"], r["visited"], r["unreachable"])
     if stages or end:
         d.stages, d.end = stages, end
     summary = run_dir / "summary.json"
@@ -274,80 +287,25 @@ def compute(d: RunData) -> dict:
     first_tick = d.stages[0]["tick"] if d.stages else min(
         (min(p) for p in d.poses.values() if p), default=0)
     goal = list(d.stages[0]["goal"]) if d.stages else (list(d.world.goal) if d.world else [])
-    visited = set(d.stages[0]["visited"]) if d.stages else set()
-    # walk every robot's vertex changes in tick order: entries and redundant entries
-    events = []
-    last_vertex: dict[int, str] = {}
-    all_ticks = sorted({k for per in d.poses.values() for k in per if k >= first_tick})
-    for r in robots:
-        for k, _x, _y, v in _track(d, r, first_tick, all_ticks[-1] if all_ticks else -1):
-            if last_vertex.get(r) != v:
-                if r in last_vertex:
-                    events.append((k, r, v))
-                last_vertex[r] = v
-    events.sort()
-    entries = {r: 0 for r in robots}
-    redundant = {r: 0 for r in robots}
     goal_set = set(goal)
-    end_tick = all_ticks[-1] if all_ticks else (d.stages[-1]["tick"] if d.stages else first_tick)
-    covered_at = None
-    for k, r, v in events:
-        if v not in goal_set:
-            continue
-        entries[r] += 1
-        if v in visited:
-            redundant[r] += 1
-        else:
-            visited.add(v)
-            if covered_at is None and goal_set <= visited:
-                covered_at = k
-    if covered_at is not None:
-        end_tick = covered_at
-    elif d.stages and not all_ticks:
-        end_tick = d.stages[-1]["tick"]
+    all_ticks = sorted({k for per in d.poses.values() for k in per if k >= first_tick})
+    events = _vertex_changes(d, first_tick, all_ticks[-1] if all_ticks else -1)
+    visited = set(d.stages[0]["visited"]) if d.stages else set()
+    entries, redundant, covered_at = _goal_entries(events, robots, goal_set, visited)
+    end_tick = covered_at if covered_at is not None else (
+        all_ticks[-1] if all_ticks else d.stages[-1]["tick"] if d.stages else first_tick)
     sim_time = round(_time_at(d, end_tick) - _time_at(d, first_tick), 3) if (
         d.stages or all_ticks) else 0.0
-    last_status: dict[int, dict] = {}
-    plan: dict[int, list[float]] = {r: [] for r in robots}
-    by_stage: dict[tuple[int, int], dict[int, tuple[str, str]]] = {}
-    for s in d.statuses:
-        last_status[s["robot"]] = s
-        if s["input"] and s.get("mode", "run") == "run" and s["robot"] in plan:
-            key = (s["epoch"], s["stage"])
-            if s["robot"] not in by_stage.setdefault(key, {}):
-                plan[s["robot"]].append(float(s.get("plan_ms", 0.0)))
-            by_stage[key][s["robot"]] = (s["input"], s["solution"])
-    disagreements = [f"{e}:{n}" for (e, n), per in sorted(by_stage.items())
-                     if len({i for i, _ in per.values()}) > 1 or len({x for _, x in per.values()}) > 1]
-    per_robot = {}
-    for r in robots:
-        tr = _track(d, r, first_tick, end_tick)
-        length = sum(math.hypot(b[1] - a[1], b[2] - a[2]) for a, b in zip(tr, tr[1:]))
-        ls = last_status.get(r, {})
-        pl = plan[r]
-        per_robot[str(r)] = {
-            "operators": len(seqs[r]),
-            "distance": round(float(ls.get("distance", 0.0)), 3),
-            "energy": round(float(ls.get("energy", 0.0)), 3),
-            "path_length": round(length, 3),
-            "sector_entries": entries[r], "redundant_entries": redundant[r],
-            "plan_ms_mean": round(sum(pl) / len(pl), 3) if pl else 0.0,
-            "plan_ms_max": round(max(pl), 3) if pl else 0.0,
-            "start": list(tr[0][1:3]) if tr else None, "end": list(tr[-1][1:3]) if tr else None,
-        }
-    stage_rows = []
-    for i, st in enumerate(d.stages):
-        stage_rows.append({"n": i + 1, "epoch": st["epoch"], "stage": st["stage"],
-                           "reason": st["reason"], "tick": st["tick"],
-                           "t": round(_time_at(d, st["tick"]) - _time_at(d, first_tick), 3),
-                           "visited": len(st["visited"]), "members": sorted(st["members"]),
-                           "digest": st["digest"][:12]})
+    last_status, plan, disagreements = _replicas(d.statuses, robots)
+    per_robot = {str(r): _robot_summary(d, r, len(seqs[r]), (first_tick, end_tick),
+                                        (entries[r], redundant[r]), last_status.get(r, {}), plan[r])
+                 for r in robots}
     return {
         "world": d.world_name, "team": d.team, "robots": robots,
         "status": (d.end or {}).get("status", "unknown"),
         "unreachable": (d.end or {}).get("unreachable", []),
         "operators": {str(r): seqs[r] for r in robots},
-        "stages": len(d.stages), "stage_table": stage_rows,
+        "stages": len(d.stages), "stage_table": _stage_table(d, first_tick),
         "sim_time": sim_time, "visited": len(visited & goal_set) if goal_set else len(visited),
         "goal": len(goal_set),
         "robots_summary": per_robot,
@@ -357,6 +315,85 @@ def compute(d: RunData) -> dict:
         "beliefs": d.beliefs,
         "warnings": list(d.warnings),
     }
+
+
+def _vertex_changes(d: RunData, first_tick: int, last_tick: int) -> list[tuple[int, int, str]]:
+    """(tick, robot, vertex) each time a robot's pose changes vertex, in tick order."""
+    events = []
+    last_vertex: dict[int, str] = {}
+    for r in d.robots:
+        for k, _x, _y, v in _track(d, r, first_tick, last_tick):
+            if last_vertex.get(r) != v:
+                if r in last_vertex:
+                    events.append((k, r, v))
+                last_vertex[r] = v
+    return sorted(events)
+
+
+def _goal_entries(events: list[tuple[int, int, str]], robots: list[int], goal: set[str],
+                  visited: set[str]) -> tuple[dict[int, int], dict[int, int], int | None]:
+    """Each robot's goal-sector entries, those into a sector already visited, and the tick the
+    goal was covered (None if never); `visited` gains every sector entered."""
+    entries = {r: 0 for r in robots}
+    redundant = {r: 0 for r in robots}
+    covered_at = None
+    for k, r, v in events:
+        if v not in goal:
+            continue
+        entries[r] += 1
+        if v in visited:
+            redundant[r] += 1
+        else:
+            visited.add(v)
+            if covered_at is None and goal <= visited:
+                covered_at = k
+    return entries, redundant, covered_at
+
+
+def _replicas(statuses: list[dict], robots: list[int]
+              ) -> tuple[dict[int, dict], dict[int, list[float]], list[str]]:
+    """Each robot's last status and its plan_ms per stage solved, and the stages ("epoch:stage")
+    whose replicas disagreed on the input or the solution digest."""
+    last_status: dict[int, dict] = {}
+    plan: dict[int, list[float]] = {r: [] for r in robots}
+    by_stage: dict[tuple[int, int], dict[int, tuple[str, str]]] = {}
+    for s in statuses:
+        last_status[s["robot"]] = s
+        if s["input"] and s.get("mode", "run") == "run" and s["robot"] in plan:
+            key = (s["epoch"], s["stage"])
+            if s["robot"] not in by_stage.setdefault(key, {}):
+                plan[s["robot"]].append(float(s.get("plan_ms", 0.0)))
+            by_stage[key][s["robot"]] = (s["input"], s["solution"])
+    disagreements = [f"{e}:{n}" for (e, n), per in sorted(by_stage.items())
+                     if len({i for i, _ in per.values()}) > 1 or len({x for _, x in per.values()}) > 1]
+    return last_status, plan, disagreements
+
+
+def _robot_summary(d: RunData, r: int, operators: int, span: tuple[int, int],
+                   entries: tuple[int, int], last: dict, plan_ms: list[float]) -> dict:
+    """Robot r's row of the summary: odometry from its last status, its path over the ticks
+    of `span`, its (entries, redundant entries) and its stage-solve times."""
+    tr = _track(d, r, *span)
+    length = sum(math.hypot(b[1] - a[1], b[2] - a[2]) for a, b in zip(tr, tr[1:]))
+    return {
+        "operators": operators,
+        "distance": round(float(last.get("distance", 0.0)), 3),
+        "energy": round(float(last.get("energy", 0.0)), 3),
+        "path_length": round(length, 3),
+        "sector_entries": entries[0], "redundant_entries": entries[1],
+        "plan_ms_mean": round(sum(plan_ms) / len(plan_ms), 3) if plan_ms else 0.0,
+        "plan_ms_max": round(max(plan_ms), 3) if plan_ms else 0.0,
+        "start": list(tr[0][1:3]) if tr else None, "end": list(tr[-1][1:3]) if tr else None,
+    }
+
+
+def _stage_table(d: RunData, first_tick: int) -> list[dict]:
+    """The stage table: a row per stage, its time counted from the first stage's tick."""
+    t0 = _time_at(d, first_tick)
+    return [{"n": i + 1, "epoch": st["epoch"], "stage": st["stage"], "reason": st["reason"],
+             "tick": st["tick"], "t": round(_time_at(d, st["tick"]) - t0, 3),
+             "visited": len(st["visited"]), "members": sorted(st["members"]),
+             "digest": st["digest"][:12]} for i, st in enumerate(d.stages)]
 
 
 def comparable(rep: dict) -> dict:
