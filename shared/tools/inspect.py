@@ -268,83 +268,19 @@ def _short(d: str | None) -> str:
 
 def render(snap: dict) -> str:
     """The readable table of a snapshot."""
-    L = [f"key expression {snap['keyexpr']}"]
     co, world, agents = snap.get("coordinator"), snap.get("world"), snap.get("agents")
+    L = [f"key expression {snap['keyexpr']}"]
     if "coordinator" in snap:
-        if co is None:
-            L.append("coordinator: no answer (not running?)")
-        else:
-            sid = f"{co.get('epoch')}:{co.get('stage')}" if co.get("stage") is not None else "none"
-            L.append(f"team {co.get('team')}  world {co.get('world')}  status {co.get('status')}  "
-                     f"stage {sid} ({co.get('reason') or '-'}, tick {co.get('tick')})  "
-                     f"input {_short(co.get('stage_digest'))}")
-            L.append(f"members {' '.join(map(str, co.get('members') or [])) or '-'}  "
-                     f"expected {' '.join(map(str, co.get('expected') or []))}  "
-                     f"worldsim {'alive' if co.get('worldsim_alive') else 'gone'}")
-            vis, goal = co.get("visited") or [], co.get("goal") or []
-            L.append(f"visited {len(vis)}/{len(goal)}: {' '.join(vis)}")
+        L += _coordinator_lines(co)
     if "world" in snap:
-        if world is None:
-            L.append("worldsim: no answer (not running?)")
-        else:
-            L.append(f"world t={world.get('t', 0):.2f} s tick {world.get('tick')} "
-                     f"mode {world.get('mode')} paused {world.get('paused')}")
-    robots = sorted({*((co or {}).get("robots") or {}), *(agents or {}),
-                     *(str(r.get("id")) for r in (world or {}).get("robots") or [])},
-                    key=lambda x: (len(x), x))
-    if robots and (co or agents or world):
-        head = ["robot", "alive", "vertex", "action", "stage", "input", "solution", "mode",
-                "dist m", "energy", "x", "y"]
-        rows = []
-        wpos = {str(r.get("id")): r for r in (world or {}).get("robots") or []}
-        for r in robots:
-            c = ((co or {}).get("robots") or {}).get(r) or {}
-            a = (agents or {}).get(r) or {}
-            w = wpos.get(r) or {}
-            alive = c.get("alive")
-            x = w.get("x", c.get("x"))
-            y = w.get("y", c.get("y"))
-            rows.append([r, "-" if alive is None else ("yes" if alive else "no"),
-                         str(a.get("vertex") or w.get("vertex") or c.get("vertex") or "-"),
-                         str(a.get("action") or c.get("action") or "-"),
-                         f"{a['epoch']}:{a['stage']}" if a.get("stage") is not None else "-",
-                         _short(a.get("input_digest")), _short(a.get("solution_digest")),
-                         str(a.get("mode", "-")),
-                         f"{a.get('distance', c.get('distance', 0.0)) or 0.0:.2f}",
-                         f"{a.get('energy', c.get('energy', 0.0)) or 0.0:.2f}",
-                         "-" if x is None else f"{x:.2f}", "-" if y is None else f"{y:.2f}"])
-        L.append(_table(head, rows))
-    dg = snap.get("digests")
-    if dg:
-        per = dg["per_robot"]
-        if dg["agree"] and per:
-            one = next(iter(per.values()))
-            L.append(f"digests agree at stage {one['stage']}: input {_short(one['input'])} "
-                     f"solution {_short(one['solution'])}")
-        elif per:
-            L.append("digests DISAGREE: " + "; ".join(
-                f"robot {r} stage {v['stage']} input {_short(v['input'])} "
-                f"solution {_short(v['solution'])}" for r, v in sorted(per.items())))
-    if co and co.get("disagreements"):
-        L.append(f"coordinator saw {len(co['disagreements'])} digest disagreements")
-    if world or co:
-        doors = (world or {}).get("doors") or {}
-        beliefs = (co or {}).get("beliefs") or {}
-        if doors or beliefs:
-            L.append("doors: " + "  ".join(
-                f"{d} {'open' if doors.get(d, True) else 'CLOSED'}"
-                + (f" o={beliefs[d]:.2f}" if d in beliefs else "")
-                for d in (list(doors) or list(beliefs))))
-    drops = []
-    if co and co.get("drops"):
-        drops.append(f"coordinator {_counts(co['drops'])}")
-    for r, a in sorted((agents or {}).items()):
-        if isinstance(a, dict) and a.get("drops"):
-            drops.append(f"agent {r} {_counts(a['drops'])}")
-    if world and world.get("drops"):
-        drops.append(f"worldsim {_counts(world['drops'])}")
+        L.append("worldsim: no answer (not running?)" if world is None else
+                 f"world t={world.get('t', 0):.2f} s tick {world.get('tick')} "
+                 f"mode {world.get('mode')} paused {world.get('paused')}")
+    L += _robot_table(co, world, agents)
+    L += _digest_lines(snap.get("digests"), co)
+    L += _door_lines(co, world)
     if co or agents or world:
-        L.append("drops: " + ("; ".join(drops) if drops else "none"))
+        L.append(_drops_line(co, agents, world))
     if "alive" in snap:
         L.append("alive: " + (" ".join(k.split("/alive/", 1)[-1] for k in snap["alive"]) or "none"))
     if "latest" in snap:
@@ -353,6 +289,95 @@ def render(snap: dict) -> str:
             src = "" if v["source"] == "sample" else f"   [from {v['source']}]"
             L.append(f"  {k}  {_brief(v['kind'], v['value'])}{src}")
     return "\n".join(L)
+
+
+def _coordinator_lines(co: dict | None) -> list[str]:
+    """The coordinator's team, stage, members and visited set, or that it did not answer."""
+    if co is None:
+        return ["coordinator: no answer (not running?)"]
+    sid = f"{co.get('epoch')}:{co.get('stage')}" if co.get("stage") is not None else "none"
+    vis, goal = co.get("visited") or [], co.get("goal") or []
+    return [f"team {co.get('team')}  world {co.get('world')}  status {co.get('status')}  "
+            f"stage {sid} ({co.get('reason') or '-'}, tick {co.get('tick')})  "
+            f"input {_short(co.get('stage_digest'))}",
+            f"members {' '.join(map(str, co.get('members') or [])) or '-'}  "
+            f"expected {' '.join(map(str, co.get('expected') or []))}  "
+            f"worldsim {'alive' if co.get('worldsim_alive') else 'gone'}",
+            f"visited {len(vis)}/{len(goal)}: {' '.join(vis)}"]
+
+
+def _robot_table(co: dict | None, world: dict | None, agents: dict | None) -> list[str]:
+    """One table row per robot any of the three states names (none when there is none)."""
+    robots = sorted({*((co or {}).get("robots") or {}), *(agents or {}),
+                     *(str(r.get("id")) for r in (world or {}).get("robots") or [])},
+                    key=lambda x: (len(x), x))
+    if not (robots and (co or agents or world)):
+        return []
+    head = ["robot", "alive", "vertex", "action", "stage", "input", "solution", "mode",
+            "dist m", "energy", "x", "y"]
+    wpos = {str(r.get("id")): r for r in (world or {}).get("robots") or []}
+    rows = [_robot_row(r, ((co or {}).get("robots") or {}).get(r) or {},
+                       (agents or {}).get(r) or {}, wpos.get(r) or {}) for r in robots]
+    return [_table(head, rows)]
+
+
+def _robot_row(r: str, c: dict, a: dict, w: dict) -> list[str]:
+    """Robot r's row from the coordinator's (c), its agent's (a) and worldsim's (w) state."""
+    alive = c.get("alive")
+    x = w.get("x", c.get("x"))
+    y = w.get("y", c.get("y"))
+    return [r, "-" if alive is None else ("yes" if alive else "no"),
+            str(a.get("vertex") or w.get("vertex") or c.get("vertex") or "-"),
+            str(a.get("action") or c.get("action") or "-"),
+            f"{a['epoch']}:{a['stage']}" if a.get("stage") is not None else "-",
+            _short(a.get("input_digest")), _short(a.get("solution_digest")),
+            str(a.get("mode", "-")),
+            f"{a.get('distance', c.get('distance', 0.0)) or 0.0:.2f}",
+            f"{a.get('energy', c.get('energy', 0.0)) or 0.0:.2f}",
+            "-" if x is None else f"{x:.2f}", "-" if y is None else f"{y:.2f}"]
+
+
+def _digest_lines(dg: dict | None, co: dict | None) -> list[str]:
+    """Whether the agents' digests agree, and how many disagreements the coordinator saw."""
+    L = []
+    per = dg["per_robot"] if dg else {}
+    if dg and dg["agree"] and per:
+        one = next(iter(per.values()))
+        L.append(f"digests agree at stage {one['stage']}: input {_short(one['input'])} "
+                 f"solution {_short(one['solution'])}")
+    elif per:
+        L.append("digests DISAGREE: " + "; ".join(
+            f"robot {r} stage {v['stage']} input {_short(v['input'])} "
+            f"solution {_short(v['solution'])}" for r, v in sorted(per.items())))
+    if co and co.get("disagreements"):
+        L.append(f"coordinator saw {len(co['disagreements'])} digest disagreements")
+    return L
+
+
+def _door_lines(co: dict | None, world: dict | None) -> list[str]:
+    """Each door's true state (worldsim) and the team's open belief (coordinator)."""
+    if not (world or co):
+        return []
+    doors = (world or {}).get("doors") or {}
+    beliefs = (co or {}).get("beliefs") or {}
+    if not (doors or beliefs):
+        return []
+    return ["doors: " + "  ".join(f"{d} {'open' if doors.get(d, True) else 'CLOSED'}"
+                                  + (f" o={beliefs[d]:.2f}" if d in beliefs else "")
+                                  for d in (list(doors) or list(beliefs)))]
+
+
+def _drops_line(co: dict | None, agents: dict | None, world: dict | None) -> str:
+    """The messages each process dropped, by reason."""
+    drops = []
+    if co and co.get("drops"):
+        drops.append(f"coordinator {_counts(co['drops'])}")
+    for r, a in sorted((agents or {}).items()):
+        if isinstance(a, dict) and a.get("drops"):
+            drops.append(f"agent {r} {_counts(a['drops'])}")
+    if world and world.get("drops"):
+        drops.append(f"worldsim {_counts(world['drops'])}")
+    return "drops: " + ("; ".join(drops) if drops else "none")
 
 
 def _counts(d: dict) -> str:
@@ -401,17 +426,8 @@ def watch(session, team: str, ke, as_json: bool, duration: float, stop) -> int:
     if zenoh.KeyExpr(keys.all_alive(team)).intersects(ke):
         subs.append(session.liveliness().declare_subscriber(ke, inbox.sink("alive"),
                                                             history=True))
-    last_status: dict[str, tuple] = {}
-    last_vertex: dict[str, str] = {}
-    last_door: dict[str, bool] = {}
+    changes = _Changes(as_json)
     t0 = time.monotonic()
-
-    def emit(what: str, text: str, data: dict) -> None:
-        if as_json:
-            print(json.dumps({"what": what, **data}, sort_keys=True), flush=True)
-        else:
-            print(f"{time.strftime('%H:%M:%S')} {what.upper():7} {text}", flush=True)
-
     try:
         while not stop.is_set() and not (duration and time.monotonic() - t0 >= duration):
             inbox.wait(0.1)
@@ -419,52 +435,83 @@ def watch(session, team: str, ke, as_json: bool, duration: float, stop) -> int:
                 key = str(s.key_expr)
                 if tag == "alive":
                     put = s.kind == zenoh.SampleKind.PUT
-                    who = key.split("/alive/", 1)[-1]
-                    emit("join" if put else "leave", who, {"key": key})
+                    changes.emit("join" if put else "leave", key.split("/alive/", 1)[-1],
+                                 {"key": key})
                     continue
                 kind, v = _decode_sample(key, s.payload.to_bytes(), pats)
-                if "undecodable" in v:
-                    continue
-                if kind == "stage":
-                    inp = v.get("input") or {}
-                    emit("stage", f"{v['epoch']}:{v['stage']} {v['reason']} tick {v['tick']} "
-                         f"members {' '.join(str(m[0]) for m in inp.get('members', []))} "
-                         f"visited {len(inp.get('visited', []))} input {_short(inp.get('digest'))}",
-                         {"key": key, **{k: v[k] for k in ("epoch", "stage", "reason", "tick")},
-                          "visited": inp.get("visited"), "digest": inp.get("digest")})
-                elif kind == "status":
-                    sig = (v["epoch"], v["stage"], v["vertex"], v["action"], v["input_digest"],
-                           v["solution_digest"], v["mode"])
-                    if last_status.get(key) != sig:
-                        last_status[key] = sig
-                        emit("status", f"robot {v['robot']} {_brief('status', v)} {v['mode']}",
-                             {"key": key, **{k: v[k] for k in (
-                                 "robot", "epoch", "stage", "vertex", "action", "input_digest",
-                                 "solution_digest", "mode")}})
-                elif kind == "event":
-                    emit("event", f"robot {v['robot']} {_brief('event', v)} {v.get('reason', '')}",
-                         {"key": key, **v})
-                elif kind == "pose":
-                    if last_vertex.get(key) != v["vertex"]:
-                        old = last_vertex.get(key)
-                        last_vertex[key] = v["vertex"]
-                        emit("vertex", f"robot {v['robot']} {old or '-'} -> {v['vertex']} "
-                             f"t={v['t']:.2f}", {"key": key, "robot": v["robot"],
-                                                 "vertex": v["vertex"], "t": v["t"]})
-                elif kind == "door":
-                    if last_door.get(key) != v["open"]:
-                        last_door[key] = v["open"]
-                        emit("door", _brief("door", v), {"key": key, "door": v["door"],
-                                                         "open": v["open"]})
-                elif kind == "end":
-                    emit("end", f"{v['status']} visited {len(v['visited'])} "
-                         f"unreachable {' '.join(v['unreachable']) or '-'}", {"key": key, **v})
-                elif kind == "control":
-                    emit("control", f"{v['verb']} {v.get('door', '')}", {"key": key, **v})
+                if "undecodable" not in v:
+                    changes.sample(key, kind, v)
     finally:
         for s in subs:
             s.undeclare()
     return 0
+
+
+class _Changes:
+    """The watch's output: a line per stage, event, end and control, and per change of a
+    robot's status or vertex or of a door's state."""
+
+    def __init__(self, as_json: bool):
+        self.as_json = as_json
+        self._status: dict[str, tuple] = {}
+        self._vertex: dict[str, str] = {}
+        self._door: dict[str, bool] = {}
+
+    def emit(self, what: str, text: str, data: dict) -> None:
+        """Print one change: its text after the time, or its data as one JSON object."""
+        if self.as_json:
+            print(json.dumps({"what": what, **data}, sort_keys=True), flush=True)
+        else:
+            print(f"{time.strftime('%H:%M:%S')} {what.upper():7} {text}", flush=True)
+
+    def sample(self, key: str, kind: str, v: dict) -> None:
+        """The line a decoded sample of `kind` on `key` makes, if it tells something new."""
+        if kind == "stage":
+            self._stage(key, v)
+        elif kind == "status":
+            self._status_change(key, v)
+        elif kind == "event":
+            self.emit("event", f"robot {v['robot']} {_brief('event', v)} {v.get('reason', '')}",
+                      {"key": key, **v})
+        elif kind == "pose":
+            self._vertex_change(key, v)
+        elif kind == "door":
+            if self._door.get(key) != v["open"]:
+                self._door[key] = v["open"]
+                self.emit("door", _brief("door", v), {"key": key, "door": v["door"],
+                                                      "open": v["open"]})
+        elif kind == "end":
+            self.emit("end", f"{v['status']} visited {len(v['visited'])} "
+                      f"unreachable {' '.join(v['unreachable']) or '-'}", {"key": key, **v})
+        elif kind == "control":
+            self.emit("control", f"{v['verb']} {v.get('door', '')}", {"key": key, **v})
+
+    def _stage(self, key: str, v: dict) -> None:
+        inp = v.get("input") or {}
+        self.emit("stage", f"{v['epoch']}:{v['stage']} {v['reason']} tick {v['tick']} "
+                  f"members {' '.join(str(m[0]) for m in inp.get('members', []))} "
+                  f"visited {len(inp.get('visited', []))} input {_short(inp.get('digest'))}",
+                  {"key": key, **{k: v[k] for k in ("epoch", "stage", "reason", "tick")},
+                   "visited": inp.get("visited"), "digest": inp.get("digest")})
+
+    def _status_change(self, key: str, v: dict) -> None:
+        sig = (v["epoch"], v["stage"], v["vertex"], v["action"], v["input_digest"],
+               v["solution_digest"], v["mode"])
+        if self._status.get(key) == sig:
+            return
+        self._status[key] = sig
+        self.emit("status", f"robot {v['robot']} {_brief('status', v)} {v['mode']}",
+                  {"key": key, **{k: v[k] for k in (
+                      "robot", "epoch", "stage", "vertex", "action", "input_digest",
+                      "solution_digest", "mode")}})
+
+    def _vertex_change(self, key: str, v: dict) -> None:
+        old = self._vertex.get(key)
+        if old == v["vertex"]:
+            return
+        self._vertex[key] = v["vertex"]
+        self.emit("vertex", f"robot {v['robot']} {old or '-'} -> {v['vertex']} t={v['t']:.2f}",
+                  {"key": key, "robot": v["robot"], "vertex": v["vertex"], "t": v["t"]})
 
 
 def show(session, team: str, ke, *, as_json: bool, watching: bool, wait: float,
