@@ -147,30 +147,33 @@ def snapshot(session, team: str, ke, wait: float, timeout: float) -> dict:
 
 
 def _alive(session, ke, timeout: float) -> list[str]:
+    return sorted({str(ok.key_expr) for ok in _answers(session.liveliness(), ke, 256, timeout)})
+
+
+def _answers(source, ke, capacity: int, timeout: float):
+    """The successful replies to a get on `source` (a session or its liveliness)."""
     from zenoh.handlers import FifoChannel
 
-    toks = []
-    for r in session.liveliness().get(ke, FifoChannel(256), timeout=timeout):
+    for r in source.get(ke, FifoChannel(capacity), timeout=timeout):
         ok = getattr(r, "ok", None)
         if ok is not None:
-            toks.append(str(ok.key_expr))
-    return sorted(set(toks))
+            yield ok
+
+
+def _unpack(ok):
+    """A reply's msgpack payload as JSON-friendly data."""
+    return _plain(msgpack.unpackb(ok.payload.to_bytes(), raw=False, strict_map_key=False))
 
 
 def _query(session, ke, q_state, q_world, q_agents, timeout: float) -> dict:
     """One round of the state queryables the expression selects."""
     import zenoh
-    from zenoh.handlers import FifoChannel
 
     got: dict = {}
-    for r in session.get(ke, FifoChannel(256), timeout=timeout):
-        ok = getattr(r, "ok", None)
-        if ok is None:
-            continue
+    for ok in _answers(session, ke, 256, timeout):
         rk = zenoh.KeyExpr(str(ok.key_expr))
         try:
-            data = _plain(msgpack.unpackb(ok.payload.to_bytes(), raw=False,
-                                          strict_map_key=False))
+            data = _unpack(ok)
         except Exception:  # a queryable answering garbage is shown, not fatal
             data = {"undecodable": True}
         if q_state.intersects(rk):
@@ -206,29 +209,19 @@ def _missing(out: dict, alive: list[str], queried: list[str], ke, q_state, q_wor
 def _fallbacks(session, team: str, ke, latest: dict, out: dict, timeout: float) -> None:
     """Latest values of silent on-change keys from the queryables that hold them."""
     import zenoh
-    from zenoh.handlers import FifoChannel
 
     def ask(key: str):
         if key == keys.state(team) and "coordinator" in out:
             return out["coordinator"]
         if key == keys.world_state(team) and "world" in out:
             return out["world"]
-        for r in session.get(key, FifoChannel(64), timeout=timeout):
-            ok = getattr(r, "ok", None)
-            if ok is not None:
-                return _plain(msgpack.unpackb(ok.payload.to_bytes(), raw=False,
-                                              strict_map_key=False))
-        return None
+        return next((_unpack(ok) for ok in _answers(session, key, 64, timeout)), None)
 
     if zenoh.KeyExpr(keys.all_status(team)).intersects(ke):
         agents = out.get("agents")
         if agents is None:
-            agents = {}
-            for r in session.get(keys.all_agent_states(team), FifoChannel(256), timeout=timeout):
-                ok = getattr(r, "ok", None)
-                if ok is not None:
-                    agents[str(keys.parse_robot(str(ok.key_expr)))] = _plain(
-                        msgpack.unpackb(ok.payload.to_bytes(), raw=False, strict_map_key=False))
+            agents = {str(keys.parse_robot(str(ok.key_expr))): _unpack(ok)
+                      for ok in _answers(session, keys.all_agent_states(team), 256, timeout)}
         for rid, a in sorted(agents.items()):
             k = keys.status(team, rid)
             if k not in latest and zenoh.KeyExpr(k).intersects(ke):
