@@ -1,17 +1,9 @@
-"""`nashteam replay FILE [--rate X]`: publish a recording again.
-
-Publications are put (or deleted) on their recorded keys with the recorded spacing
-divided by `--rate` (0: as fast as possible); liveliness tokens are declared and
-undeclared as recorded; the recorded state-queryable replies are served by queryables
-on their keys (the latest one recorded up to the replay's current time), so
-`nashteam inspect` and `nashteam view` work on a replay as on a live team.
-"""
+"""`nashteam replay FILE [--rate X]`: publish a recording again, with its timing, tokens
+and state queryables (shared.tools.replay)."""
 
 from __future__ import annotations
 
 import argparse
-import threading
-import time
 
 from shared.errors import UsageError
 from shared.wire.transport import add_zenoh_args, open_session, zenoh_args
@@ -32,80 +24,21 @@ def configure(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    import zenoh
-
+    from shared.tools.replay import replay
     from shared.wire.recording import RecordingError, iter_records
     from shared.wire.runtime import announce_ready, stop_event
 
     if args.rate < 0:
         raise UsageError("--rate must be >= 0")
     try:
-        header, records = iter_records(args.file)
+        _header, records = iter_records(args.file)
     except RecordingError as e:
         raise UsageError(str(e)) from None
     z = zenoh_args(args)  # raises UsageError
     stop = stop_event()
-    n = 0
-    with open_session(z) as s:
-        pubs: dict[str, object] = {}
-        tokens: dict[str, object] = {}
-        replies: dict[str, bytes] = {}
-        lock = threading.Lock()
-        queryables = []
-
-        def answer(key: str):
-            def on_query(q) -> None:
-                with lock:
-                    data = replies.get(key)
-                if data is not None:
-                    q.reply(key, data, encoding="application/msgpack")
-            return on_query
-
+    with open_session(z) as session:
         announce_ready("replay", file=args.file, team=z.team)
-        stop.wait(args.wait)
-        t_first = None
-        w0 = time.monotonic()
-        try:
-            for rec in records:
-                if stop.is_set():
-                    break
-                if t_first is None:
-                    t_first = rec.t_ns
-                if args.rate > 0:
-                    due = w0 + (rec.t_ns - t_first) / 1e9 / args.rate
-                    delay = due - time.monotonic()
-                    if delay > 0 and stop.wait(delay):
-                        break
-                if rec.kind == "put":
-                    pub = pubs.get(rec.key)
-                    if pub is None:
-                        pub = pubs[rec.key] = s.declare_publisher(
-                            rec.key, reliability=zenoh.Reliability.RELIABLE,
-                            congestion_control=zenoh.CongestionControl.BLOCK)
-                    pub.put(rec.payload)
-                elif rec.kind == "delete":
-                    s.delete(rec.key)
-                elif rec.kind == "alive":
-                    if rec.key not in tokens:
-                        tokens[rec.key] = s.liveliness().declare_token(rec.key)
-                elif rec.kind == "gone":
-                    tok = tokens.pop(rec.key, None)
-                    if tok is not None:
-                        tok.undeclare()
-                elif rec.kind == "reply":
-                    with lock:
-                        first = rec.key not in replies
-                        replies[rec.key] = rec.payload
-                    if first:
-                        queryables.append(s.declare_queryable(rec.key, answer(rec.key)))
-                n += 1
-            if args.hold > 0:
-                stop.wait(args.hold)
-        finally:
-            for q in queryables:
-                q.undeclare()
-            for tok in tokens.values():
-                tok.undeclare()
+        n = replay(session, records, rate=args.rate, wait=args.wait, hold=args.hold, stop=stop)
     if not args.quiet:
         print(f"replayed {n} records from {args.file}", flush=True)
     return 0
