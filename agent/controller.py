@@ -38,6 +38,7 @@ import numpy as np
 from agent.behaviours import (N_RAYS, PROFILES, RAY_ANGLES, Profile, Situation, arbitrate,
                               heading_error, turning_phase)
 from shared.core.actions import FD, GT, TD, WAIT, Action
+from shared.core.contention import exit_point
 from shared.core.model import Model
 from shared.core.world import Sector, World, shared_wall, wall_segments
 
@@ -374,7 +375,10 @@ class Controller:
         if a.op == FD:
             return self._door.c
         end = m.end_point(vertex, a, p)
-        if a.op == TD:
+        if a.op == TD:  # beyond the disc and its hysteresis, slid clear of bodies
+            pt = exit_point(m, vertex, a.target, self._bodies)
+            if pt is not None:
+                return pt
             d = self._door
             k = (d.r + m.hysteresis + _TD_BEYOND) / d.r
             return (d.c[0] + (end[0] - d.c[0]) * k, d.c[1] + (end[1] - d.c[1]) * k)

@@ -15,7 +15,10 @@ from shared.core.quant import q
 from shared.core.stage import StageInput
 from shared.core.world import World
 
-__all__ = ["edge_failures", "blocking_doors", "share_doors"]
+__all__ = ["edge_failures", "blocking_doors", "share_doors", "exit_point", "EXIT_BEYOND"]
+
+EXIT_BEYOND = 0.22  # m beyond the door's radius at which a TraverseDoor's drive ends
+_EXIT_SLIDE = 9  # candidate exit points across the door's width
 
 
 def blocking_doors(world: World, stage: StageInput) -> tuple[str, ...]:
@@ -29,17 +32,51 @@ def blocking_doors(world: World, stage: StageInput) -> tuple[str, ...]:
     return tuple(out)
 
 
-def edge_failures(world: World, stage: StageInput) -> tuple[tuple[str, str, int], ...]:
+def exit_point(model: Model, dv: int, sv: int, bodies) -> tuple[float, float] | None:
+    """Where a TraverseDoor from door vertex dv into sector sv ends: EXIT_BEYOND past the
+    disc along the door's normal, slid across the door's width (nearest the centre line
+    first) to the first point a robot can stand at without touching a body; None when
+    bodies leave no such point (the exit is blocked)."""
+    door = model.door_of(dv)
+    ex, ey = model.exit_point(dv, sv)
+    nx, ny = (ex - door.cx) / door.radius, (ey - door.cy) / door.radius
+    reach = door.radius + EXIT_BEYOND
+    rd = model.world.params.robot_diameter
+    w = max(door.radius - rd / 2.0, 0.0)
+    slides = sorted((w * (2 * k / (_EXIT_SLIDE - 1) - 1) for k in range(_EXIT_SLIDE)),
+                    key=lambda o: (abs(o), o))
+    for o in slides:
+        x, y = door.cx + nx * reach - ny * o, door.cy + ny * reach + nx * o
+        if all(math.hypot(x - b[0], y - b[1]) >= rd for b in bodies):
+            return (x, y)
+    return None
+
+
+def edge_failures(world: World, stage: StageInput, model: Model | None = None
+                  ) -> tuple[tuple[str, str, int], ...]:
     """The failure count of every edge the stage's graph must weigh or leave out, sorted.
 
-    The stage's learned timeouts, plus, for a door a body stands in, its entries from
-    both sides at TRIES (left out: nobody may enter until the door is seen clear; a robot
-    already inside may still leave).
+    The stage's learned timeouts, plus, at TRIES (left out), the entries of a door a body
+    stands in, from both sides (nobody may enter until the door is seen clear; a robot
+    already inside may still leave), and both directions between a door and a sector
+    where bodies leave no exit point (`exit_point`).
     """
     out = {(a, b): c for a, b, c in stage.blocked}
+
+    def block(a: str, b: str) -> None:
+        out[(a, b)] = max(out.get((a, b), 0), TRIES)
+
     for did in blocking_doors(world, stage):
         for sid in world.door(did).sectors:
-            out[(sid, did)] = max(out.get((sid, did), 0), TRIES)
+            block(sid, did)
+    if stage.bodies:
+        m = model or Model(world)
+        bodies = [b.position for b in stage.bodies]
+        for j, d in enumerate(world.doors):
+            for sid in d.sectors:
+                if exit_point(m, m.n_sectors + j, m.index[sid], bodies) is None:
+                    block(d.id, sid)
+                    block(sid, d.id)
     return tuple(sorted((a, b, c) for (a, b), c in out.items()))
 
 

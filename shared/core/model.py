@@ -196,6 +196,10 @@ class Model:
         wall = self._walls[(v, a.target)]
         return wall.nearest(p, self.world.params.portal_clearance)
 
+    def exit_point(self, dv: int, sv: int) -> Point:
+        """The point of door dv's rim on sector sv's side, on the door's normal."""
+        return self._exit[(dv, sv)]
+
     def drive(self, v: int, a: Action, p: Point) -> float:
         """Length of the straight drive of action a from p (0 for Wait)."""
         if a.is_wait:

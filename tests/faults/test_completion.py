@@ -8,6 +8,7 @@ door). See docs/protocol.md, "Contention and failures".
 
 from __future__ import annotations
 
+import math
 import random
 import signal
 import subprocess
@@ -34,23 +35,49 @@ def _office(tmp: Path, rooms: int = 12, seed: int = 1, robots: int = 6) -> str:
     return str(out)
 
 
+def _exit_clear(world, door, sid: str, bodies) -> bool:
+    """Some point across the door's width, 0.22 m beyond its disc on sid's side, is a
+    robot diameter from every body (a robot can stand there)."""
+    sec = world.sector(sid)
+    rd = world.params.robot_diameter
+    horizontal = abs(sec.ymin - door.cy) < 1e-6 or abs(sec.ymax - door.cy) < 1e-6
+    reach = door.radius + 0.22
+    w = max(door.radius - rd / 2, 0.0)
+    for k in range(9):
+        o = w * (k / 4 - 1)
+        if horizontal:
+            x, y = door.cx + o, door.cy + (reach if sec.centre.y > door.cy else -reach)
+        else:
+            x, y = door.cx + (reach if sec.centre.x > door.cx else -reach), door.cy + o
+        if all(math.hypot(x - bx, y - by) >= rd for bx, by in bodies):
+            return True
+    return False
+
+
 def _truly_unreachable(team: Team, survivors: list[int]) -> set[str]:
-    """Goal sectors no survivor can reach through doors that are open and hold no body."""
+    """Goal sectors no survivor can reach through doors worldsim drew open, where no body
+    stands in the disc or leaves no room at the exit."""
     world = team.world
     ws = team.world_state()
     truth = draw_doors(world, team.seed)
     bodies = [(r["x"], r["y"]) for r in ws["robots"] if r["id"] not in survivors]
     rad = world.params.robot_diameter / 2
-    g = nx.Graph()
-    g.add_nodes_from(s.id for s in world.sectors)
-    g.add_edges_from(world.links)
+    g = nx.DiGraph()
+    g.add_nodes_from([s.id for s in world.sectors] + [d.id for d in world.doors])
+    for a, b in world.links:
+        g.add_edge(a, b)
+        g.add_edge(b, a)
     for d in world.doors:
-        blocked = any((x - d.cx) ** 2 + (y - d.cy) ** 2 < (d.radius + rad) ** 2 for x, y in bodies)
-        if truth[d.id] and not blocked:
-            g.add_edge(*d.sectors)
-    here = {s.id for r in ws["robots"] if r["id"] in survivors
-            for s in world.sectors if s.contains((r["x"], r["y"]))}
-    reach = set().union(*(nx.node_connected_component(g, v) for v in here)) if here else set()
+        if not truth[d.id]:
+            continue
+        inside = any(math.hypot(x - d.cx, y - d.cy) < d.radius + rad for x, y in bodies)
+        for sid in d.sectors:
+            if _exit_clear(world, d, sid, bodies):
+                g.add_edge(d.id, sid)
+                if not inside:
+                    g.add_edge(sid, d.id)
+    here = [r["vertex"] for r in ws["robots"] if r["id"] in survivors]
+    reach = set(here).union(*(nx.descendants(g, v) for v in here))
     return set(world.goal) - reach
 
 

@@ -56,7 +56,7 @@ class Planner:
 
     def model_for(self, stage: StageInput) -> Model:
         """The model a stage is planned in: its beliefs, bodies and learned failures."""
-        return self.model(stage.beliefs, edge_failures(self.world, stage))
+        return self.model(stage.beliefs, edge_failures(self.world, stage, self.model()))
 
     def game(self, stage: StageInput) -> tuple[Model, StageGame | None, frozenset[int]]:
         if stage.world != self.digest:
