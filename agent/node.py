@@ -77,7 +77,7 @@ class Agent:
         self.world = world
         self.team = cfg.zenoh.team
         self.robot = cfg.robot
-        self.planner = Planner(world)
+        self.planner = Planner(world, bodies=True)
         self.model = self.planner.model()
         self.controller = Controller(self.model, max_speed=cfg.max_speed,
                                      progress_timeout=cfg.progress_timeout)

@@ -24,6 +24,8 @@ def configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("stage_file", nargs="?", help="a stage input file (canonical msgpack bytes)")
     p.add_argument("--solver", choices=sorted(SOLVERS), default="exact")
     p.add_argument("--write", metavar="FILE", help="also write the stage input solved to FILE")
+    p.add_argument("--bodies", action="store_true",
+                   help="plan as the agents do: robots are bodies, one at a time through a door")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -44,7 +46,7 @@ def run(args: argparse.Namespace) -> int:
     if args.write:
         Path(args.write).write_bytes(stage.encode())
     try:
-        plan = Planner(world, args.solver).plan(stage)
+        plan = Planner(world, args.solver, bodies=args.bodies).plan(stage)
     except PlanError as e:
         raise UsageError(str(e)) from None
     print(json.dumps({

@@ -82,13 +82,14 @@ def edge_failures(world: World, stage: StageInput, model: Model | None = None
 
 def share_doors(model: Model, stage: StageInput, verts, actions: tuple[Action, ...]
                 ) -> tuple[Action, ...]:
-    """One side at a time through every door: the joint action with contention resolved.
+    """One robot at a time through every door: the joint action with contention resolved.
 
-    A door is contended when members would pass it from both sides in one stage: by
-    FindDoor from its sectors, and by TraverseDoor (or Wait) inside its disc. Inside the
-    disc beats outside, then the shorter straight drive to the door's centre, then the
-    lower id; every other member that would enter the door from another side than the
-    winner's waits this stage (and parks clear of it). A member that waits inside a door
+    A door is contended when two or more members would use it in one stage: by FindDoor
+    from its sectors, or inside its disc. Inside the disc beats outside, then the shorter
+    straight drive to the door's centre, then the lower id; every other member that would
+    enter the door waits this stage (and parks clear of it: a door disc holds one robot,
+    and one that enters behind another sees it as a closed door), and one inside the disc
+    head-on with the winner backs out the way the winner goes. A member that waits inside a door
     another member wants to enter is sent out to the side away from the first of them,
     so a door is never held by a robot at rest. Without contention the joint action is
     returned unchanged.
@@ -119,8 +120,15 @@ def share_doors(model: Model, stage: StageInput, verts, actions: tuple[Action, .
                 acts[first[2]] = exit_
                 first = (0, first[1], first[2], comer[3])
         for inside, _, i, side in users[1:]:
-            if inside == 1 and side != first[3]:
+            if inside == 1:  # a door holds one robot: the others wait outside
                 acts[i] = WAIT
+                continue
+            if side == first[3] or side is None:
+                continue
+            # inside too, head-on with the winner: back out the way the winner goes
+            back = next((a for a in model.actions(dv)
+                         if a.target == _other_side(model, door, first[3])), None)
+            acts[i] = back if back is not None else WAIT
     return tuple(acts)
 
 

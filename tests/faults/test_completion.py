@@ -132,14 +132,20 @@ def test_an_agent_killed_inside_a_doorway_leaves_a_body_the_team_routes_around(t
         _check_outcome(team, end, [r for r in team.robot_ids if r != victim])
 
 
-def test_the_paper_office_with_agents_2_and_3_killed_at_tick_80_ends(tmp_path):
-    """The braked body in a doorway: before, robot 1's FindDoor timed out for ever."""
+def test_the_paper_office_with_a_braked_body_in_front_of_a_door_ends(tmp_path):
+    """Agents 2 and 3 killed at about tick 80: robot 3's body stops in S2 0.6 m in front
+    of door D1,2 1 (its first FindDoor). Before, robot 1's FindDoor there timed out for
+    ever; now the body leaves no room at that side of the door and robot 1 takes D1,2 2."""
     with Team(tmp_path) as team:
         team.start()
-        _kill_at(team, [2, 3], 80)
+        body = team.wait_for(lambda: (lambda r: r if r["y"] <= 7.15 else None)(
+            team.world_robot(3)), 60, "robot 3 at 0.65 m from D1,2 1")
+        for v in (2, 3):
+            team.kill("agent", v)
         end = team.wait_end(180)
-        print(f"\nagents 2, 3 killed at tick 80: END {end.status} {end.unreachable}")
-        _check_outcome(team, end, [1])
+        print(f"\nagents 2, 3 killed with robot 3 at ({body['x']:.2f}, {body['y']:.2f}): "
+              f"END {end.status} {end.unreachable} after {end.stages} stages")
+        assert end.status == "complete"
 
 
 def test_an_agent_frozen_across_the_end_exits_within_its_lease_plus_5_s(tmp_path):

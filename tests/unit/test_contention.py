@@ -103,9 +103,22 @@ def test_robots_meeting_in_a_door_pass_one_side_at_a_time(corridor):
                            Member.at(3, "c2", (5.0, 0.6))])
     acts = (Action(TD, c2), Action(FD, d), WAIT)
     assert share_doors(m, st, [d, c2, c2], acts) == (Action(TD, c2), WAIT, WAIT)
-    # the same direction is no contention
+    # the same direction too: a door holds one robot, the next one waits outside
     acts = (Action(TD, r), Action(FD, d), WAIT)
+    assert share_doors(m, st, [d, c2, c2], acts) == (Action(TD, r), WAIT, WAIT)
+    # one robot for a door is no contention
+    acts = (Action(TD, r), Action(GT, m.index["c1"]), WAIT)
     assert share_doors(m, st, [d, c2, c2], acts) == acts
+
+
+def test_two_robots_head_on_inside_one_door_the_second_backs_out_the_winners_way(corridor):
+    m = Model(corridor)
+    d, c2, r = m.index["d"], m.index["c2"], m.index["r"]
+    st = _stage(corridor, [Member.at(1, "d", (6.0, 1.8)), Member.at(2, "d", (6.1, 2.3)),
+                           Member.at(3, "c1", (1.0, 1.0))])
+    # robot 1 (nearer the centre? no: 0.2 vs 0.32 m) goes up into r, robot 2 down into c2
+    out = share_doors(m, st, [d, d, m.index["c1"]], (Action(TD, r), Action(TD, c2), WAIT))
+    assert out == (Action(TD, r), Action(TD, r), WAIT)
 
 
 def test_from_both_sides_the_nearer_goes_first_and_a_robot_at_rest_in_a_door_is_sent_out(corridor):
@@ -118,16 +131,19 @@ def test_from_both_sides_the_nearer_goes_first_and_a_robot_at_rest_in_a_door_is_
     st = _stage(corridor, [Member.at(1, "d", (6.0, 2.0)), Member.at(2, "c2", (6.0, 1.0)),
                            Member.at(3, "c1", (1.0, 1.0))])
     out = share_doors(m, st, [d, c2, m.index["c1"]], (WAIT, Action(FD, d), WAIT))
-    assert out == (Action(TD, r), Action(FD, d), WAIT)
+    assert out == (Action(TD, r), WAIT, WAIT)  # sent out; the comer waits for the door
 
 
 def test_the_paper_office_never_shares_a_door_so_table1_is_the_game_unchanged():
+    """Replicas of bodies plan every Table 1 stage exactly as the paper's points do."""
     from shared.core.logsim import simulate
 
     world = load_world("paper-office")
+    points, bodies = Planner(world), Planner(world, bodies=True)
     for mode in ("sync", "event"):
         for rec in simulate(world, mode).stages:
-            assert rec.cost is not None or rec.status == "stall"
+            a, b = points.plan(rec.input), bodies.plan(rec.input)
+            assert a.solution_digest == b.solution_digest and a.cost == b.cost
 
 
 # ---- commitment -----------------------------------------------------------------
@@ -175,7 +191,7 @@ def test_the_coordinator_marks_where_a_robot_came_from_only_when_nothing_else_ch
 
 def test_a_body_in_a_doorway_closes_the_door_until_it_is_seen_out(corridor):
     """The braked body in a doorway: robot 3's agent died inside door d."""
-    planner = Planner(corridor)
+    planner = Planner(corridor, bodies=True)
     st = _stage(corridor, [Member.at(1, "c2", (5.0, 1.0))], visited=("c1", "c2"),
                 bodies=(Body(3, qpos(6.0), qpos(2.1)),))
     assert blocking_doors(corridor, st) == ("d",)

@@ -28,14 +28,23 @@ __all__ = ["Planner"]
 
 
 class Planner:
-    """Plans stages of one world; keeps one `Model` per set of door beliefs."""
+    """Plans stages of one world; keeps one `Model` per set of door beliefs.
 
-    def __init__(self, world: World, solver: str = "exact", cache: int = 8):
+    bodies: the robots are bodies that cannot share a door disc (the agents' replicas);
+    then a door wanted by two robots in a stage is given to one at a time
+    (`shared.core.contention.share_doors`). Off for the logical simulator, whose robots
+    are the paper's points. The same stage input gives the same plan in every replica
+    of the same kind.
+    """
+
+    def __init__(self, world: World, solver: str = "exact", cache: int = 8, *,
+                 bodies: bool = False):
         if solver not in SOLVERS:
             raise ValueError(f"unknown solver {solver!r}; use one of {sorted(SOLVERS)}")
         self.world = world
         self.digest = world_digest(world)
         self.solver = solver
+        self.bodies = bodies
         self._models: OrderedDict[tuple, Model] = OrderedDict()
         self._cache = cache
 
@@ -98,7 +107,7 @@ class Planner:
         acts, cost, status = choice.actions, choice.cost, OK
         if choice.stall:
             acts, cost, status = self._stall_break(m, verts, unexplored), None, STALL
-        shared = share_doors(m, stage, verts, acts)
+        shared = share_doors(m, stage, verts, acts) if self.bodies else acts
         if shared != acts:  # bodies would meet in a door: not the paper's cost any more
             acts, cost = shared, None
         return self._result(stage, m, verts, robots, acts, cost, status, ())
