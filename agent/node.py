@@ -22,6 +22,7 @@ from shared.wire import keys
 from shared.core.actions import WAIT, Action
 from shared.wire.messages import (Cmd, DecodeError, DropCounter, End, Event, Scan, Stage, Status,
                              decode, encode)
+from shared.core.model import INF
 from shared.core.planners import DONE, UNREACHABLE, Planner, PlanError
 from shared.core.quant import qpos
 from shared.core.stage import StageInput
@@ -90,6 +91,7 @@ class Agent:
         self.odo = _Odometry()
         self.ended = False
         self.coordinator_alive = False
+        self.trapped = False  # nothing left to explore is reachable from this robot
         self.last_tick = 0
         # after a hang or a worldsim restart the held stage is stale: stand still until
         # a newer stage arrives (the coordinator restages on our rejoin / the world's return)
@@ -142,6 +144,7 @@ class Agent:
             if act.is_wait:
                 nxt.park = park_spots(self.model, stage, acts).get(self.robot)
             nxt.bodies = tuple(b.position for b in stage.bodies)
+            self._check_trapped(stage, me.vertex)
         nxt.plan_ms = (time.perf_counter() - t0) * 1000.0
         self.pending = (msg.tick, nxt)
         self.publish_status(nxt)
@@ -149,6 +152,17 @@ class Agent:
             print(f"ACT stage={sid[0]}.{sid[1]} robot={self.robot} action={nxt.label} "
                   f"plan_ms={nxt.plan_ms:.3f}", flush=True)
         return True
+
+    def _check_trapped(self, stage: StageInput, vertex: str) -> None:
+        """Say once when no unexplored goal sector is reachable from this robot (closed
+        doors, bodies): it waits while the others explore; the run ends when none can."""
+        m = self.planner.model_for(stage)
+        left = [m.index[g] for g in stage.goal if g not in stage.visited]
+        trapped = bool(left) and all(m.dist[m.index[vertex], u] == INF for u in left)
+        if trapped and not self.trapped and self.cfg.verbose:
+            print(f"TRAPPED stage={stage.epoch}.{stage.stage} robot={self.robot} "
+                  f"vertex={vertex}", flush=True)
+        self.trapped = trapped
 
     def mark_stale(self, why: str) -> None:
         """The held stage may be gone (we hung past the lease, or worldsim restarted):
@@ -294,7 +308,8 @@ class Agent:
         h = h or (self.pending[1] if self.pending else self.held)
         st = Status(str(self.robot), self.robot, max(h.sid[0], 0), max(h.sid[1], 0),
                     self.vertex_id(), h.label, h.stage.digest() if h.stage else "", h.solution,
-                    tuple(sorted(self.visited)), "ended" if self.ended else "run",
+                    tuple(sorted(self.visited)),
+                    "ended" if self.ended else "trapped" if self.trapped else "run",
                     self.odo.distance, self.odo.energy, h.plan_ms)
         self.pub_status.put(encode(st))
         with self._lock:

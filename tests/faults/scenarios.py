@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import signal
 import threading
 import time
@@ -185,7 +186,17 @@ def worldsim_restarted(tmp: Path, down_s: float = 1.0) -> dict:
         t_start = time.monotonic()
         team.restart("worldsim")
         first = team.wait_stage(lambda s: s.reason == "restart", after=t_start, timeout=30)
-        stale = [ln.text for ln in team.lines if ln.t > t_start and ln.text.startswith("STALE")]
+
+        def stale_lines():
+            return [ln.text for ln in list(team.lines)
+                    if ln.t > t_start and ln.text.startswith("STALE")]
+
+        # each agent marks its stage stale on its first scan of the new world, which may
+        # come after the coordinator's restart stage: wait for them, with a deadline
+        with contextlib.suppress(TimeoutError):
+            team.wait_for(lambda: len(stale_lines()) >= len(team.robot_ids) or None, 10,
+                          "every agent's STALE line")
+        stale = stale_lines()
         out = {"recover_s": first.t - t_start, "before": before, "first": first,
                "stages_while_down": len(quiet), "stale_lines": stale}
         _finish(team, out)
