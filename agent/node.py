@@ -370,9 +370,11 @@ def run_agent(cfg: AgentConfig, world: World, stop: threading.Event) -> int:
         waiting: Scan | None = None
         withheld = False
         since = 0.0
-        # a process frozen for half the lease (SIGSTOP, a hung host) may have been dropped
-        # by the others, so the stage it holds is not to be trusted
-        watch = _Watch((cfg.zenoh.lease_ms or DEFAULT_LEASE_MS) / 2000.0, stop)
+        # a process frozen for 3/4 of the lease (SIGSTOP, a hung host) may have been
+        # dropped by the others (they drop it a lease after its last keep-alive, sent every
+        # lease/4), so the stage it holds is not to be trusted; a shorter gap is load, and
+        # acting on it would make a loaded machine change the run
+        watch = _Watch((cfg.zenoh.lease_ms or DEFAULT_LEASE_MS) * 0.75 / 1000.0, stop)
         try:
             while not stop.is_set() and not agent.ended:
                 inbox.wait(0.05)
