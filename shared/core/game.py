@@ -13,10 +13,18 @@ is "the" solution; both solvers return it.
 Actions after which no unexplored goal sector is reachable would cost infinity: they
 are left out of A_i. A robot from whose vertex none is reachable has only Wait.
 
-A move whose straight drive has zero length (the robot already stands where it would
-end, e.g. on the portal it just crossed) is left out too: it would cost no energy, so
-with equal D_min on both sides it ties with Wait and the fewest-Waits rule would take
-it, and the robot could hop across the same wall forever without moving.
+Free moves. The paper's preconditions admit GoTo(S1, S2) whenever x_i = S1 and
+w(S1, S2) is finite, and every operator likewise; with physical energy a move whose
+straight drive has length 0 (the robot already stands where the operator ends, e.g. on
+the portal it just crossed) costs I_E = 0. Such a *free* move (quantised I_E = 0) is
+admissible only when it enters an unexplored goal sector or strictly lowers the mover's
+D_min under this stage's unexplored set. A free move that does neither costs
+D_min(x') >= D_min(x) = the cost of Wait and claims nothing, so it is never strictly
+better than Wait: leaving it out removes only ties (which the fewest-Waits rule would
+otherwise break towards it, so the robot hopped across the same wall forever without
+moving) and never changes the stage's minimum cost. `free_moves="all"` keeps every free
+move (the paper's preconditions literally, hop included). The termination argument is
+in docs/protocol.md.
 """
 
 from __future__ import annotations
@@ -30,9 +38,10 @@ from shared.core.model import INF, Model
 from shared.core.quant import q
 from shared.core.world import Point
 
-__all__ = ["StageGame", "Option", "Profile", "nash_violations", "GAMES"]
+__all__ = ["StageGame", "Option", "Profile", "nash_violations", "GAMES", "FREE_MOVES"]
 
 GAMES = ("team", "selfish")
+FREE_MOVES = ("useful", "all")  # which free (zero-energy) moves are admissible; see above
 Profile = tuple[int, ...]  # per robot, the index of its action in its option list
 
 
@@ -58,7 +67,10 @@ class StageGame:
     """The normal-form game of one stage: robots, their options and the cost rule."""
 
     def __init__(self, model: Model, vertices: Sequence[int], positions: Sequence[Point],
-                 unexplored: frozenset[int], energy: str = "physical"):
+                 unexplored: frozenset[int], energy: str = "physical",
+                 free_moves: str = "useful"):
+        if free_moves not in FREE_MOVES:
+            raise ValueError(f"unknown free_moves {free_moves!r}; use one of {FREE_MOVES}")
         self.model = model
         self.vertices = tuple(vertices)
         self.positions = tuple(positions)
@@ -75,11 +87,12 @@ class StageGame:
                 d = dmin[x1]
                 if d == INF:
                     continue
-                length = model.drive(v, a, p)
-                if not a.is_wait and q(length) == 0:
-                    continue  # already where it would end: a free no-op move (see above)
-                opts.append(Option(a, model.energy(v, a, p, energy, length), d,
-                                   x1 if x1 in unexplored else -1))
+                e = model.energy(v, a, p, energy)
+                claim = x1 if x1 in unexplored else -1
+                if (not a.is_wait and e == 0 and free_moves == "useful" and claim < 0
+                        and not d < dmin[v]):
+                    continue  # a free move that neither explores nor gets closer (see above)
+                opts.append(Option(a, e, d, claim))
             if not opts:
                 opts.append(Option(WAIT, 0, 0, -1))
             options.append(tuple(opts))

@@ -163,7 +163,9 @@ class Model:
         return tuple(acts)
 
     def actions(self, v: int) -> tuple[Action, ...]:
-        """A_i(x_i) from the operators' preconditions, in canonical order (Wait last)."""
+        """A_i(x_i) from the operators' preconditions exactly, in canonical order (Wait
+        last). The stage game narrows it per stage (shared.core.game: unreachable and
+        useless free moves)."""
         return self._actions[v]
 
     def result(self, v: int, a: Action) -> int:

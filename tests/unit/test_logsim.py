@@ -153,3 +153,22 @@ def test_no_hopping_across_a_portal_forever(seed):
     for n in range(1, 9):
         run = simulate(w, "event", robots=tuple(r.id for r in w.robots[:n]))
         assert run.status == "complete", (seed, n, run.status, len(run.stages))
+
+
+@pytest.mark.parametrize("seed,n", [(11, 2), (18, 5)])
+def test_the_hop_comes_back_when_every_free_move_is_admitted(monkeypatch, seed, n):
+    """Mutation check of the regression above: with the paper's preconditions taken
+    literally (`free_moves="all"`: a zero-length GoTo back across the portal is kept even
+    when it gets the robot no closer), the same runs hop until the stage cap."""
+    import functools
+
+    from shared.core import game
+    from shared.core.planners import replica
+
+    monkeypatch.setattr(replica, "StageGame", functools.partial(game.StageGame, free_moves="all"))
+    w = generate(16, seed, robots=8, same_sector=False, back_door=0.2)
+    run = simulate(w, "event", robots=tuple(r.id for r in w.robots[:n]))
+    assert run.status == "stage-cap"
+    # the cap was hit by zero-length stages: the clock stopped while stages went on
+    tail = run.stages[-20:]
+    assert len({st.time for st in tail}) == 1
