@@ -11,13 +11,9 @@ import pytest
 from shared.tools.report import comparable, load_recording
 from shared.wire.supervise import Supervisor, free_ports, python_cmd
 from shared.core.worldfile import load_world
+from tests.table1 import COLUMNS, ROWS
 
-TABLE1 = {
-    "1": ["FD(D3,4)", "TD(D3,4,S3)", "FD(D2,3)", "TD(D2,3,S2)", "W()"],
-    "2": ["FD(D9,10)", "TD(D9,10,S10)", "FD(D10,11)", "TD(D10,11,S11)", "FD(D11,12)",
-          "TD(D11,12,S12)", "W()"],
-    "3": ["FD(D1,2 1)", "TD(D1,2 1,S1)", "FD(D1,8)", "TD(D1,8,S8)", "GT(S7)", "GT(S6)", "GT(S5)"],
-}
+TABLE1 = {str(r): ops for r, ops in COLUMNS.items()}
 
 
 @pytest.fixture(scope="module")
@@ -42,7 +38,7 @@ def test_run_writes_recording_and_reports(run_dir):
     assert rep["stages"] == json.loads((run_dir / "summary.json").read_text())["stages"]
     assert rep["digest_disagreements"] == []
     md = (run_dir / "operators.md").read_text()
-    assert "| 2 | TD(D3,4,S3) | TD(D9,10,S10) | TD(D1,2 1,S1) |" in md
+    assert "| 2 | " + " | ".join(ROWS[1]) + " |" in md
     assert (run_dir / "trajectories.png").read_bytes()[:4] == b"\x89PNG"
 
 

@@ -21,6 +21,7 @@ from shared.core.stage import StageInput
 from shared.core.world import World
 from shared.core.worldfile import bundled_worlds, load_world
 from shared.core.worldgen import generate, to_json
+from tests.table1 import ROBOTS, ROWS
 
 TIMEOUT = 60
 
@@ -79,7 +80,7 @@ def test_initial_stage_replicas_agree(tmp_path):
     f.write_bytes(stage.encode())
     a, b = _two_replicas("paper-office", f)
     _agree(a, b, _expected(world, stage))
-    assert a["actions"] == {"1": "FD(D3,4)", "2": "FD(D9,10)", "3": "FD(D1,2 1)"}
+    assert a["actions"] == {str(r): lab for r, lab in zip(ROBOTS, ROWS[0])}
     # the file written by --write is byte-identical to ours
     g = tmp_path / "written.bin"
     _solve("paper-office", f, "--write", str(g))

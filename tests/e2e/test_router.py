@@ -23,14 +23,9 @@ from shared.wire.messages import DecodeError, Stage, Status, decode
 from shared.core.stage import StageInput
 from shared.wire.supervise import Child, Supervisor, free_ports, python_cmd
 from shared.wire.transport import ZenohArgs, file_enables_multicast, make_config, open_session
+from tests.table1 import COLUMNS
 
-# Table 1, columns (as in test_team.py); consecutive Waits merged
-TABLE1 = {
-    1: ["FD(D3,4)", "TD(D3,4,S3)", "FD(D2,3)", "TD(D2,3,S2)", "W()"],
-    2: ["FD(D9,10)", "TD(D9,10,S10)", "FD(D10,11)", "TD(D10,11,S11)", "FD(D11,12)",
-        "TD(D11,12,S12)", "W()"],
-    3: ["FD(D1,2 1)", "TD(D1,2 1,S1)", "FD(D1,8)", "TD(D1,8,S8)", "GT(S7)", "GT(S6)", "GT(S5)"],
-}
+TABLE1 = COLUMNS
 
 Flags = Callable[[str], list[str]]  # role ("worldsim", "coordinator", "agent-<id>") -> flags
 

@@ -14,16 +14,11 @@ import pytest
 
 from shared.wire.stagelog import replay
 from shared.wire.supervise import Supervisor, free_ports, python_cmd
+from tests.table1 import COLUMNS
 
 ROOT = Path(__file__).resolve().parents[2]
 
-# Table 1, columns; consecutive Waits merged (a Wait never finishes, so it is carried on)
-TABLE1 = {
-    1: ["FD(D3,4)", "TD(D3,4,S3)", "FD(D2,3)", "TD(D2,3,S2)", "W()"],
-    2: ["FD(D9,10)", "TD(D9,10,S10)", "FD(D10,11)", "TD(D10,11,S11)", "FD(D11,12)",
-        "TD(D11,12,S12)", "W()"],
-    3: ["FD(D1,2 1)", "TD(D1,2 1,S1)", "FD(D1,8)", "TD(D1,8,S8)", "GT(S7)", "GT(S6)", "GT(S5)"],
-}
+TABLE1 = COLUMNS
 
 
 def _statuses(run_dir: Path) -> list[dict]:

@@ -14,6 +14,7 @@ from shared.core.actions import FD, GT, TD, Action
 from shared.core.model import Model
 from shared.core.worldfile import load_world
 from worldsim.physics import PhysicsWorld
+from tests.table1 import COLUMNS
 
 pytestmark = pytest.mark.timeout(60)
 
@@ -129,7 +130,7 @@ def _check(legs, vertices, expected_vertices, labels, time_bound):
 def test_robot1_crosses_s3_into_the_hall():
     legs, vertices = drive((9.25, 8.25), 0.0, [fd("d3-4"), td("s3"), fd("d2-3"), td("s2")])
     _check(legs, vertices, ["s4", "d3-4", "s3", "d2-3", "s2"],
-           ["FD(D3,4)", "TD(D3,4,S3)", "FD(D2,3)", "TD(D2,3,S2)"], 40.0)
+           COLUMNS[1][:4], 40.0)
     # the free drives are the planner's straight lines, within a few centimetres
     assert _max_deviation(legs[0]) < 0.05 and _max_deviation(legs[1]) < 0.05
 
@@ -138,8 +139,7 @@ def test_robot3_goes_round_the_corridor():
     legs, vertices = drive((4.0, 8.25), 0.0, [fd("d1-2a"), td("s1"), fd("d1-8"), td("s8"),
                                               gt("s7"), gt("s6"), gt("s5")])
     _check(legs, vertices, ["s2", "d1-2a", "s1", "d1-8", "s8", "s7", "s6", "s5"],
-           ["FD(D1,2 1)", "TD(D1,2 1,S1)", "FD(D1,8)", "TD(D1,8,S8)", "GT(S7)", "GT(S6)",
-            "GT(S5)"], 80.0)
+           COLUMNS[3], 80.0)
     # GoTo(S7, S6) leaves the S1/S7 wall corner and the D1,7 disc aside; GoTo(S6, S5)
     # passes under D3,6 without entering its disc (the vertex sequence proves it)
     assert len(legs[5].planned) == 3 and len(legs[6].planned) == 3
@@ -151,8 +151,7 @@ def test_robot2_walks_the_enfilade():
     legs, vertices = drive((12.75, 9.0), 0.0, [fd("d9-10"), td("s10"), fd("d10-11"), td("s11"),
                                                fd("d11-12"), td("s12")])
     _check(legs, vertices, ["s9", "d9-10", "s10", "d10-11", "s11", "d11-12", "s12"],
-           ["FD(D9,10)", "TD(D9,10,S10)", "FD(D10,11)", "TD(D10,11,S11)", "FD(D11,12)",
-            "TD(D11,12,S12)"], 50.0)
+           COLUMNS[2][:6], 50.0)
 
 
 def test_traverse_into_closed_door_fails_naming_it():
@@ -191,12 +190,7 @@ def test_unknown_obstacles_are_driven_round(start, theta, op, parked, target):
     assert legs[0].duration < 20.0
 
 
-TABLE1 = {
-    1: ["FD(D3,4)", "TD(D3,4,S3)", "FD(D2,3)", "TD(D2,3,S2)", "W()"],
-    2: ["FD(D9,10)", "TD(D9,10,S10)", "FD(D10,11)", "TD(D10,11,S11)", "FD(D11,12)",
-        "TD(D11,12,S12)", "W()"],
-    3: ["FD(D1,2 1)", "TD(D1,2 1,S1)", "FD(D1,8)", "TD(D1,8,S8)", "GT(S7)", "GT(S6)", "GT(S5)"],
-}
+TABLE1 = COLUMNS
 
 
 def _team(theta=0.0, seed=0, noise=0.0):

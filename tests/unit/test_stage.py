@@ -12,6 +12,7 @@ from hypothesis import strategies as st
 
 from shared.core.stage import SCHEMA, Member, StageInput, solution_digest, world_digest
 from shared.core.worldfile import load_world
+from tests.table1 import ROWS
 
 PAPER = load_world("paper-office")
 
@@ -47,7 +48,7 @@ def test_paper_office_stage1_solution_digest_is_stable():
     from shared.core.planners import Planner
 
     plan = Planner(PAPER).plan(StageInput.initial(PAPER))
-    assert plan.labels == ("FD(D3,4)", "FD(D9,10)", "FD(D1,2 1)")
+    assert plan.labels == tuple(ROWS[0])
     assert plan.solution_digest == PAPER_STAGE1_SOLUTION
     assert plan.solution_digest == solution_digest(PAPER_STAGE1_DIGEST, plan.robots, plan.labels)
 

@@ -1,7 +1,7 @@
 """The logical simulator reproduces Table 1 of Skrzypczyk (2004) on the paper office.
 
-Expected values are copied from the reconstruction (office-reconstruction.json:
-`table1`, `expected_trace`), row 6's typo fixed: robot 2 takes TD(D11,12,S12).
+Expected values are read from tests/data/table1.json (the reconstruction's `table1` and
+`expected_trace`, row 6's typo fixed: robot 2 takes TD(D11,12,S12)), via tests/table1.py.
 """
 
 from __future__ import annotations
@@ -20,43 +20,9 @@ from shared.core.planners import Planner
 from shared.core.quant import as_cost
 from shared.core.stage import StageInput
 from shared.core.worldfile import load_world
+from tests.table1 import COLUMNS, COSTS, POSITIONS_BEFORE, ROWS, VERTICES_BEFORE, merge_waits
 
-TABLE1 = [
-    ["FD(D3,4)", "FD(D9,10)", "FD(D1,2 1)"],
-    ["TD(D3,4,S3)", "TD(D9,10,S10)", "TD(D1,2 1,S1)"],
-    ["FD(D2,3)", "FD(D10,11)", "FD(D1,8)"],
-    ["TD(D2,3,S2)", "TD(D10,11,S11)", "TD(D1,8,S8)"],
-    ["W()", "FD(D11,12)", "GT(S7)"],
-    ["W()", "TD(D11,12,S12)", "GT(S6)"],
-    ["W()", "W()", "GT(S5)"],
-]
-COSTS = [13.275, -56.3147, 19.7529, -30.7247, -2.7494, -20.2438, 8.3453]
-VERTICES_BEFORE = [
-    ["S4", "S9", "S2"], ["D3,4", "D9,10", "D1,2 1"], ["S3", "S10", "S1"],
-    ["D2,3", "D10,11", "D1,8"], ["S2", "S11", "S8"], ["S2", "D11,12", "S7"],
-    ["S2", "S12", "S6"],
-]
-POSITIONS_BEFORE = [
-    [(9.25, 8.25), (12.75, 9.0), (4.0, 8.25)],
-    [(9.214, 7.0), (11.712, 8.284), (4.0, 7.0)],
-    [(9.2, 6.0), (11.3, 7.5), (4.0, 6.0)],
-    [(7.685, 6.379), (11.166, 6.496), (2.498, 5.85)],
-    [(7.2, 7.0), (11.1, 5.5), (1.5, 5.8)],
-    [(7.2, 7.0), (11.1, 4.5), (1.5, 2.0)],
-    [(7.2, 7.0), (11.1, 3.5), (5.0, 1.5)],
-]
 SOLVER_NAMES = ["exact", "brute"]
-
-
-def _merge_waits(column: list[str]) -> list[str]:
-    out: list[str] = []
-    for lab in column:
-        if not (lab == "W()" and out and out[-1] == "W()"):
-            out.append(lab)
-    return out
-
-
-EVENT_SEQUENCES = {r: _merge_waits([row[r - 1] for row in TABLE1]) for r in (1, 2, 3)}
 
 
 @pytest.fixture(scope="module")
@@ -73,7 +39,7 @@ def _names(world, vertex_ids):
 def test_sync_run_reproduces_table1_rows(world, solver):
     run = simulate(world, "sync", Planner(world, solver))
     assert run.status == "complete"
-    assert [list(s.labels) for s in run.stages] == TABLE1
+    assert [list(s.labels) for s in run.stages] == ROWS
     assert all(s.status == "ok" for s in run.stages)
     assert set(run.visited) == set(world.goal)
 
@@ -96,15 +62,15 @@ def test_sync_vertices_and_positions_before_each_stage_match_the_trace(world):
 def test_event_run_sequences_are_table1_columns(world, solver):
     run = simulate(world, "event", Planner(world, solver))
     assert run.status == "complete"
-    assert run.sequences() == EVENT_SEQUENCES
+    assert run.sequences() == COLUMNS
     # the event reading re-plans more often than Table 1 has rows
-    assert len(run.stages) > len(TABLE1)
+    assert len(run.stages) > len(ROWS)
 
 
 def test_merged_waits_helper_merges_only_consecutive_waits():
-    assert _merge_waits(["W()", "W()", "FD(x)", "W()"]) == ["W()", "FD(x)", "W()"]
-    assert EVENT_SEQUENCES[1][-1] == "W()" and EVENT_SEQUENCES[1].count("W()") == 1
-    assert EVENT_SEQUENCES[2][-1] == "W()" and len(EVENT_SEQUENCES[2]) == 7
+    assert merge_waits(["W()", "W()", "FD(x)", "W()"]) == ["W()", "FD(x)", "W()"]
+    assert COLUMNS[1][-1] == "W()" and COLUMNS[1].count("W()") == 1
+    assert COLUMNS[2][-1] == "W()" and len(COLUMNS[2]) == 7
 
 
 @pytest.mark.parametrize("a", [0.3, 1.0, 10.0])
@@ -112,8 +78,8 @@ def test_merged_waits_helper_merges_only_consecutive_waits():
 def test_table1_is_robust_to_a_and_R(world, a, R):
     w = dataclasses.replace(world, params=dataclasses.replace(world.params, a=a, reward=R))
     run = simulate(w, "sync")
-    assert [list(s.labels) for s in run.stages] == TABLE1
-    assert simulate(w, "event").sequences() == EVENT_SEQUENCES
+    assert [list(s.labels) for s in run.stages] == ROWS
+    assert simulate(w, "event").sequences() == COLUMNS
 
 
 def test_changed_parameters_change_the_costs(world):
@@ -151,7 +117,7 @@ def test_cli_plan_prints_table1():
     joined = [[x for x in " ".join(r[1:]).replace("D1,2 1", "D1,2_1").split()] for r in rows]
     table = [[lab.replace("D1,2_1", "D1,2 1") for lab in r[:3]] for r in joined]
     assert [int(r[0]) for r in rows] == list(range(1, 8))
-    assert table == TABLE1
+    assert table == ROWS
     assert "status: complete" in res.stdout
 
 
@@ -160,11 +126,11 @@ def test_cli_plan_json_parses_and_holds_table1():
     assert res.returncode == 0, res.stderr
     doc = json.loads(res.stdout)
     assert doc["status"] == "complete"
-    assert [s["actions"] for s in doc["stages"]] == TABLE1
+    assert [s["actions"] for s in doc["stages"]] == ROWS
     assert [s["cost"] for s in doc["stages"]] == pytest.approx(COSTS, abs=1e-3)
 
 
 def test_cli_plan_event_mode_prints_the_sequences():
     res = _cli("--mode", "event", "--json")
     assert res.returncode == 0, res.stderr
-    assert json.loads(res.stdout)["sequences"] == {str(k): v for k, v in EVENT_SEQUENCES.items()}
+    assert json.loads(res.stdout)["sequences"] == {str(k): v for k, v in COLUMNS.items()}
