@@ -107,9 +107,12 @@ class StatusRecorder:
 
 
 def assert_complete(summary: dict, goal: int | None = None) -> None:
+    """A coordinator summary of a clean complete run: no digest disagreement, no
+    liveliness token with an id outside the world (the summary holds a dict of them,
+    id -> count, empty when there were none), every goal sector visited."""
     assert summary["status"] == "complete", summary
     assert summary["disagreements"] == []
-    assert summary["ignored_ids"] in ([], {}, 0, None), summary["ignored_ids"]
+    assert summary["ignored_ids"] == {}, summary["ignored_ids"]
     if goal is not None:
         assert len(summary["visited"]) == goal
 

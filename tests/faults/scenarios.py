@@ -105,6 +105,7 @@ def agent_hung(tmp: Path, hang_s: float = 2.5, lease_ms: int = 1000) -> dict:
             after = [x for x in seen if x[0] > t_cont]
         statuses = [m for _, k, m in after if k == "status"]
         out["first_status_sid"] = (statuses[0].epoch, statuses[0].stage) if statuses else None
+        out["status_sids_after"] = [(m.epoch, m.stage) for m in statuses]
         # commands that move the robot after the hang carry a stage newer than the leave
         # (a cmd answering a scan from before the freeze, for a tick the world has long
         # passed, is dropped by worldsim as stale and moves nothing: not counted)
@@ -203,6 +204,7 @@ def door_closed_in_front(tmp: Path) -> dict:
         out = {"failed_line": failed.text, "replan_sid": st.sid}
         _finish(team, out)
         out["beliefs"] = _beliefs(team.log_path, "d3-4")
+        out["replan_belief"] = _belief_at(team.log_path, "d3-4", st.sid)
         return out
 
 
@@ -221,6 +223,14 @@ def doors_make_unreachable(tmp: Path) -> dict:
         out["beliefs"] = {d: _beliefs(team.log_path, d) for d in ("d1-3", "d1-2")}
         out["fails"] = [ln.text for ln in team.lines if "EVENT" in ln.text and "failed" in ln.text]
         return out
+
+
+def _belief_at(log: Path, door: str, sid: tuple[int, int]) -> int | None:
+    """The door's belief (ppm) in the logged stage `sid` (None if no such stage)."""
+    for r in replay(log).records:
+        if r["type"] == "stage" and (r["epoch"], r["stage"]) == tuple(sid):
+            return dict((x[0], x[1]) for x in r["beliefs"])[door]
+    return None
 
 
 def _beliefs(log: Path, door: str) -> list[int]:

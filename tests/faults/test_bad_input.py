@@ -87,6 +87,19 @@ def _bad_payloads(team: str, stage_msgs: list[bytes]) -> list[tuple[str, bytes]]
     return out
 
 
+def is_real_stage(raw: bytes) -> bool:
+    """Whether a sample on the stage key is one the coordinator sent, not one of the
+    forgeries `_bad_payloads` makes from it: it decodes, is signed "coordinator", its
+    input decodes and names the envelope's own (epoch, stage). A truncated input, a real
+    input re-headed to another epoch and an intruder's stage are not."""
+    try:
+        m = decode(raw, Stage)
+        si = StageInput.decode(m.input)
+    except Exception:  # any decoding failure: not a real stage
+        return False
+    return m.sender == "coordinator" and (si.epoch, si.stage) == (m.epoch, m.stage)
+
+
 def test_bad_input_on_every_key_is_dropped_and_counted_and_table1_still_holds(tmp_path):
     world = load_world("paper-office")
     expected = simulate(world, "event").sequences()
@@ -99,13 +112,7 @@ def test_bad_input_on_every_key_is_dropped_and_counted_and_table1_still_holds(tm
 
         def on_stage(s):  # real stages only (our own bad ones arrive here too)
             raw = s.payload.to_bytes()
-            try:
-                m = decode(raw, Stage)
-                ok = m.sender == "coordinator" and m.epoch < 50 and raw[-3:] != b""
-                StageInput.decode(m.input)
-            except Exception:
-                return
-            if ok:
+            if is_real_stage(raw):
                 with lock:
                     stage_msgs.append(raw)
 

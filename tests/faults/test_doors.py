@@ -10,12 +10,21 @@ from tests.faults import scenarios as sc
 pytestmark = [pytest.mark.timeout(180), pytest.mark.slow]
 
 
+def check_door_closed_in_front(r: dict) -> None:
+    """Robot 1's FindDoor(D3,4) fails because it saw the door closed (not by a timeout:
+    a robot that drives into a closed door until its progress times out has not sensed
+    it), the stage planned right after that failure already has D3,4's belief dropped
+    (o := o / 4, so the failure named the door), and the team completes."""
+    assert "failed" in r["failed_line"] and "door closed" in r["failed_line"], r["failed_line"]
+    assert r["replan_belief"] == 250_000, r["replan_belief"]
+    assert r["beliefs"][:2] == [1_000_000, 250_000]  # o := o / 4
+    assert r["status"] == "complete" and r["lost"] == 0 and r["monotonic"]
+
+
 def test_door_closed_in_front_of_a_robot_fails_its_operator_and_the_team_replans(tmp_path):
     r = sc.door_closed_in_front(tmp_path)
     print(f"\n{r['failed_line']}; beliefs of d3-4 (ppm): {r['beliefs']}")
-    assert "door closed" in r["failed_line"] or "timeout" in r["failed_line"]
-    assert r["beliefs"][:2] == [1_000_000, 250_000]  # o := o / 4
-    assert r["status"] == "complete" and r["lost"] == 0 and r["monotonic"]
+    check_door_closed_in_front(r)
 
 
 def test_doors_closed_around_a_room_end_the_run_as_unreachable_naming_it(tmp_path):

@@ -45,10 +45,19 @@ def test_agent_hung_is_dropped_within_the_lease_and_rejoins_on_a_new_stage(tmp_p
     print(f"\nhang: dropped {r['detect_s'] * 1000:.0f} ms after SIGSTOP (lease 1000 ms), "
           f"rejoined {r['rejoin_s'] * 1000:.0f} ms after SIGCONT at {r['join_sid']}; "
           f"{r['stale_line']}")
+    check_agent_hung(r)
+
+
+def check_agent_hung(r: dict) -> None:
+    """Dropped within the lease; after SIGCONT it publishes statuses again, the first for
+    a stage newer than the one it held (it did not act on the pre-hang stage), and it
+    takes part in the join stage; no moving command or event on a stale stage."""
     assert r["detect_s"] < 5.0  # within the lease (+ scheduling on a loaded box)
     assert r["leave_sid"] < r["join_sid"]
-    # it did not act on the stage it held before the hang
-    assert r["first_status_sid"] is None or r["first_status_sid"] > r["held_sid"]
+    assert r["status_sids_after"], "no status from the agent after SIGCONT"
+    assert r["first_status_sid"] == r["status_sids_after"][0]
+    assert r["first_status_sid"] > r["held_sid"], (r["first_status_sid"], r["held_sid"])
+    assert any(sid >= r["join_sid"] for sid in r["status_sids_after"])
     assert r["moving_cmds_on_stale"] == [] and r["stale_events"] == []
     _complete(r)
 

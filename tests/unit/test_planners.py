@@ -102,12 +102,45 @@ def test_lookahead_1_equals_game_stage_by_stage(mode, world):
         assert one.labels == ref.labels and one.cost == ref.cost and one.status == ref.status
 
 
-def test_game_planner_digests_unchanged_by_the_planner_field():
+# Stage 1 of the paper office planned by the game planner: its input digest and its
+# solution digest. Replicas compare these across machines and versions, so a change is a
+# change of the wire protocol, not a refactoring.
+PAPER_STAGE1_DIGESTS = ("2dcb77ca063082d7a29ef17acbe009e18189454bddd3a169b5200cbd1e78a834",
+                        "a2919a40614255a3f04518c61be1f538a5b11fa65a0b7c7567be994109ac0172")
+
+
+def _planner_field_problems() -> list[str]:
     st = StageInput.initial(PAPER)
-    assert st.planner == "game"
+    problems = []
+    if st.planner != "game":
+        problems.append(f"default planner field {st.planner!r}")
     a = Planner(PAPER).plan(st)
+    if (st.digest(), a.solution_digest) != PAPER_STAGE1_DIGESTS:
+        problems.append(f"game planner digests changed: {(st.digest(), a.solution_digest)}")
     b = Planner(PAPER).plan(dataclasses.replace(st, planner="greedy"))
-    assert a.stage.digest() != b.stage.digest()  # the choice is part of the input
+    if b.stage.digest() == st.digest() or b.solution_digest == a.solution_digest:
+        problems.append("the planner field is not part of the digests")
+    return problems
+
+
+def test_game_planner_digests_unchanged_by_the_planner_field():
+    """The game planner's stage input and solution digests are the pinned ones, and the
+    planner field is part of both (another planner's stage has other digests, even where
+    it chooses the same actions)."""
+    assert _planner_field_problems() == []
+
+
+def test_the_planner_field_check_fails_when_the_field_leaves_the_encoding(monkeypatch):
+    """Mutation check: an encoding without the planner field changes the game planner's
+    digests and makes a greedy stage look like a game stage."""
+    monkeypatch.setattr(StageInput, "astuple", lambda self: [
+        1, self.team, self.epoch, self.stage, self.world,
+        [[m.robot, m.vertex, m.x_um, m.y_um] for m in self.members],
+        list(self.visited), list(self.goal), [list(b) for b in self.beliefs],
+        self.game, self.energy])
+    problems = _planner_field_problems()
+    assert any("digests changed" in p for p in problems)
+    assert any("not part of" in p for p in problems)
 
 
 @pytest.mark.parametrize("planner", PLANNERS)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import hashlib
 import json
 
 import pytest
@@ -9,6 +10,7 @@ import pytest
 from shared.cli import main
 from shared.core.model import INF, Model
 from shared.core.worldfile import parse_world
+from shared.core import worldgen
 from shared.core.worldgen import generate, rooms_for_vertices, to_json, vertex_count
 
 
@@ -36,8 +38,50 @@ def test_same_seed_same_world_other_seed_other_world():
     assert a != to_json(generate(20, 6, robots=4, back_door=0.2))
 
 
+# sha256 of the sorted-key JSON of generated offices, as the generator of 11c571d^ made
+# them (before the back-door option existed): (rooms, seed, robots, same_sector) -> digest
+BEFORE_BACK_DOORS = {
+    (20, 5, 4, False): "1c89575a0754416405f01f7a3665cac44714bf5091d713164493a108b040b3fc",
+    (9, 11, 3, False): "61975adba272264c889dbcf6156af472ad62df91305b0260c37e1b163897b58d",
+    (16, 11, 8, False): "eb79882da088570b6f1d3f13b4648da95c9e9833b9cf096201441ca073ce8d23",
+    (7, 3, 4, True): "8d9886e396f6a94f0e881f325ad82ad9129748d563734685e98c5eda864f01e7",
+    (48, 2, 3, False): "ca733e8025cafd73ae9da1b89f91bcbe7a21b7b050775272a71cf8ce717960f6",
+}
+
+
+def _digest(w) -> str:
+    return hashlib.sha256(json.dumps(to_json(w), sort_keys=True).encode()).hexdigest()
+
+
+def _changed_by_back_doors_off() -> list:
+    """The cases whose office (back doors off, by default and explicitly) is not the one
+    the generator made before the option existed."""
+    bad = []
+    for (rooms, seed, robots, same), digest in BEFORE_BACK_DOORS.items():
+        for kw in ({}, {"back_door": 0.0}):
+            if _digest(generate(rooms, seed, robots=robots, same_sector=same, **kw)) != digest:
+                bad.append((rooms, seed, robots, same, kw))
+    return bad
+
+
 def test_default_generator_is_unchanged_by_back_doors_option():
-    assert to_json(generate(20, 5, robots=4)) == to_json(generate(20, 5, robots=4, back_door=0.0))
+    assert _changed_by_back_doors_off() == []
+    # and the option does change the office when it is on
+    assert _digest(generate(48, 2, robots=3, back_door=0.3)) != BEFORE_BACK_DOORS[(48, 2, 3, False)]
+
+
+def test_the_back_doors_check_sees_a_generator_that_draws_when_the_option_is_off(monkeypatch):
+    """Mutation check: a generator that takes one more random draw (as a back-door loop
+    run with the option off would) no longer makes the offices of before."""
+    import random
+
+    class OneMoreDraw(random.Random):
+        def __init__(self, seed=None):
+            super().__init__(seed)
+            self.random()
+
+    monkeypatch.setattr(worldgen.random, "Random", OneMoreDraw)
+    assert _changed_by_back_doors_off() != []
 
 
 def test_office_features():
