@@ -1,5 +1,6 @@
 """The controller in closed loop with the pymunk world: operators, straight drives,
-closed doors, and the paper's team run (Table 1) without Zenoh."""
+closed doors, and the paper's team run (Table 1) with the real worldsim engine, coordinator
+state machine and agents in one process, without Zenoh (tests/integration/inprocess.py)."""
 
 from __future__ import annotations
 
@@ -8,12 +9,12 @@ from dataclasses import dataclass
 
 import pytest
 
-from agent.closedloop import run_team
 from agent.controller import Controller
 from shared.core.actions import FD, GT, TD, Action
 from shared.core.model import Model
 from shared.core.worldfile import load_world
 from worldsim.physics import PhysicsWorld
+from tests.integration.inprocess import run_team
 from tests.table1 import COLUMNS
 
 pytestmark = pytest.mark.timeout(60)
@@ -194,10 +195,9 @@ TABLE1 = COLUMNS
 
 
 def _team(theta=0.0, seed=0, noise=0.0):
-    ph = PhysicsWorld(WORLD, seed=seed, noise=noise)
-    for r in WORLD.robots:
-        ph.add_robot(r.id, r.position.x, r.position.y, theta)
-    return run_team(WORLD, ph, [r.id for r in WORLD.robots], t_max=120.0)
+    """The paper team in process: worldsim's engine, the coordinator's state machine and
+    the three agents, without Zenoh (tests/integration/inprocess.py); 120 s at most."""
+    return run_team(WORLD, seed=seed, noise=noise, theta=theta, max_ticks=2400)
 
 
 def test_team_run_reproduces_table1_columns():
@@ -212,6 +212,7 @@ def test_team_run_reproduces_table1_columns():
         3: ["s2", "d1-2a", "s1", "d1-8", "s8", "s7", "s6", "s5"],
     }
     assert all(st.reason in ("start", "done") for st in run.stages)
+    assert run.disagreements == []  # every replica's digests agreed at every stage
     assert run.time < 60.0
 
 
@@ -225,3 +226,4 @@ def test_team_run_is_deterministic():
 def test_table1_holds_for_other_headings_furniture_and_range_noise(theta, seed, noise):
     run = _team(theta, seed, noise)
     assert run.status == "complete" and run.sequences() == TABLE1 and run.failures == []
+    assert run.disagreements == []
