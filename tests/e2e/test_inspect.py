@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import json
 import subprocess
-import time
 
+import msgpack
 import pytest
 
 from shared.wire.stagelog import replay
@@ -13,6 +13,7 @@ from shared.wire import keys
 from shared.wire.messages import Control, encode
 from shared.wire.supervise import Supervisor, free_ports, python_cmd
 from shared.wire.transport import ZenohArgs, open_session
+from tests.waiting import wait_until
 
 TEAM = "insp"
 
@@ -37,13 +38,50 @@ def team(tmp_path_factory):
                 "agent", "--id", str(i), "--world", "paper-office", "--listen", ep[2 + i],
                 "--connect", ep[0], "--connect", ep[1], *t)).wait_ready(60)
         co.wait_line(lambda s: s.startswith("STAGE") and s.split()[1].endswith(".4"), 120)
-        with open_session(ZenohArgs(team=TEAM, listen=(ep[2],), connect=(ep[0],))) as s:
-            time.sleep(0.3)
-            s.put(keys.control(TEAM, "pause"), encode(Control(sender="test", verb="pause")))
-            time.sleep(1.5)  # the last stage of the paused world settles
+        with open_session(ZenohArgs(team=TEAM, listen=(ep[2],),
+                                    connect=(ep[0], ep[1], ep[3], ep[4], ep[5]))) as s:
+            _pause_and_settle(s, d / "stages.log")
             yield ep, d / "stages.log", co
             s.put(keys.control(TEAM, "resume"), encode(Control(sender="test", verb="resume")))
         sup.stop_all()
+
+
+def _get(s, key: str) -> dict | None:
+    for reply in s.get(key, timeout=2.0):
+        if reply.ok is not None:
+            return msgpack.unpackb(reply.ok.payload.to_bytes(), raw=False)
+    return None
+
+
+def _pause_and_settle(s, log) -> None:
+    """Pause worldsim (the control repeated until its state says paused), then wait
+    until the team is at rest: the coordinator and every agent hold the last stage of the
+    log, with its digest. A paused world sends no scans, so nothing changes after that."""
+    def paused():
+        w = _get(s, keys.world_state(TEAM))
+        if w is not None and w["paused"]:
+            return True
+        s.put(keys.control(TEAM, "pause"), encode(Control(sender="test", verb="pause")))
+        return False
+
+    wait_until(paused, 30, "worldsim paused", interval=0.2)
+
+    def settled():
+        stages = [r for r in replay(log).records if r["type"] == "stage"]
+        if not stages:
+            return False
+        last = stages[-1]
+        sid = (last["epoch"], last["stage"])
+        c = _get(s, keys.state(TEAM))
+        if c is None or (c["epoch"], c["stage"]) != sid or c["stage_digest"] != last["digest"]:
+            return False
+        for i in (1, 2, 3):
+            a = _get(s, keys.agent_state(TEAM, i))
+            if a is None or (a["epoch"], a["stage"]) != sid or a["input_digest"] != last["digest"]:
+                return False
+        return True
+
+    wait_until(settled, 60, "coordinator and agents holding the log's last stage", interval=0.2)
 
 
 def _inspect(ep, *args, timeout=60):

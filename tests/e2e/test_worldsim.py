@@ -24,6 +24,7 @@ from shared.wire.messages import Cmd, Control, DoorState, Pose, Scan, decode, en
 from shared.wire.supervise import Child, Supervisor, free_ports, python_cmd
 from shared.wire.transport import ZenohArgs, open_session
 from shared.core.worldfile import load_world
+from tests.waiting import holds_for, wait_until
 from worldsim.physics import PhysicsWorld
 
 WORLD = "tiny"  # r1 | r2 rooms over a corridor c1 - c2; robot 2 starts in r2 at (6.5, 4.5)
@@ -219,16 +220,39 @@ def test_closed_door_blocks_until_opened_by_a_control_at_run_time():
         a.close()
 
 
+def _door_states(sub) -> list:
+    out = []
+    while (smp := sub.try_recv()) is not None:
+        out.append(decode(smp.payload.to_bytes(), DoorState))
+    return out
+
+
 def test_door_closed_by_a_control_at_run_time_blocks_and_is_published():
     with worldsim() as sim:
         doors = sim.session.declare_subscriber(keys.all_doors(sim.team), FifoChannel(64))
-        time.sleep(0.2)  # let the subscriber's declaration reach worldsim
-        sim.control("door", door="d2-4", open=False)
-        smp = doors.recv()
-        msg = decode(smp.payload.to_bytes(), DoorState)
-        assert (msg.door, msg.open) == ("d2-4", False)
-        assert sim.state()["doors"]["d2-4"] is False
         a = Agent(sim, 2)
+        # worldsim publishes every door to a joining agent: once one arrives here, our
+        # subscription is in place at worldsim (re-join until it is, within a deadline)
+        seen: list = []
+
+        def subscribed():
+            seen.extend(_door_states(doors))
+            if any(d.door == "d2-4" and d.open for d in seen):
+                return True
+            a.token.undeclare()
+            time.sleep(0.05)
+            a.token = sim.session.liveliness().declare_token(keys.alive(sim.team, "agent", 2))
+            return False
+
+        wait_until(subscribed, 10, "the doors published to a joining agent", interval=0.3)
+        sim.control("door", door="d2-4", open=False)
+
+        def closed():
+            seen.extend(_door_states(doors))
+            return [d for d in seen if (d.door, d.open) == ("d2-4", False)]
+
+        assert wait_until(closed, 10, "DoorState d2-4 closed")
+        assert sim.state()["doors"]["d2-4"] is False
         a.joined()
         a.run(route((6.0, 3.2), (6.0, 1.0)), until=stalled(a))
         assert a.scans[-1].y > 2.2
@@ -347,14 +371,20 @@ def test_poses_carry_vertex_and_velocity_and_scans_the_agents_stage():
 
 def test_pause_holds_the_clock_and_resume_restarts_it():
     with worldsim("--idle-rtf", "0") as sim:
-        sim.control("pause")
-        deadline = time.monotonic() + 5
-        while not sim.state()["paused"] and time.monotonic() < deadline:
-            time.sleep(0.02)
+        running = sim.state()["tick"]
+        wait_until(lambda: sim.state()["tick"] > running, 10, "the clock running before the pause")
+
+        def paused():
+            if sim.state()["paused"]:
+                return True
+            sim.control("pause")  # idempotent; repeated until worldsim has it
+            return False
+
+        wait_until(paused, 10, "worldsim paused", interval=0.1)
         a = sim.state()["tick"]
-        time.sleep(0.3)
-        assert sim.state()["tick"] == a
+        # unpaused with no agents it runs as fast as it can (thousands of ticks a second)
+        holds_for(lambda: sim.state()["tick"] == a, 0.3, "the paused clock stands still")
         sim.control("resume")
-        time.sleep(0.3)
-        st = sim.state()
-        assert not st["paused"] and st["tick"] > a
+        st = wait_until(lambda: (lambda s: s if not s["paused"] and s["tick"] > a else None)(
+            sim.state()), 10, "the clock running again after resume")
+        assert st["tick"] > a
