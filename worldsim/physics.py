@@ -316,6 +316,26 @@ class PhysicsWorld:
         p = b.position
         return p.x, p.y, _wrap(b.angle)
 
+    def touching(self, rid: int) -> frozenset[str]:
+        """What robot rid's disc is in contact with now: any of "wall" (walls and closed
+        doors), "furniture", "robot"."""
+        out: set[str] = set()
+        body = self._robots[rid].body
+
+        def note(arb) -> None:
+            for sh in arb.shapes:
+                if sh.body is body:
+                    continue
+                if sh.body.body_type == pymunk.Body.DYNAMIC:
+                    out.add("robot")
+                elif isinstance(sh, pymunk.Poly):
+                    out.add("furniture")
+                else:
+                    out.add("wall")
+
+        body.each_arbiter(note)
+        return frozenset(out)
+
     def velocity(self, rid: int) -> tuple[float, float]:
         """(v along the heading, omega) robot rid really moves with."""
         b = self._robots[rid].body

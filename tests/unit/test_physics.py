@@ -256,3 +256,22 @@ def test_every_bundled_world_builds_with_free_starts_and_clear_drives(name):
                 eng.accept(r, cmd(r, eng.tick, vel=0.5, omega=math.sin(k / 5 + r)))
             eng.advance()
     assert [e.physics.pose(r) for r in e.robot_ids] == [again.physics.pose(r) for r in e.robot_ids]
+
+
+def test_touching_names_walls_robots_and_furniture(office):
+    pw = PhysicsWorld(office)
+    pw.add_robot(1, 3.0, 8.25, 0.0)
+    pw.add_robot(2, 5.0, 8.25, 0.0)
+    assert pw.touching(1) == pw.touching(2) == frozenset()
+    pw.command(1, 0.6, 0.0)
+    run(pw, 6.0)
+    assert pw.touching(1) == pw.touching(2) == {"robot"}  # 1 pushes against 2
+    pw.command(2, 0.6, 0.0)
+    run(pw, 10.0)  # 2 drives on to the hall's east wall, 1 follows
+    assert "wall" in pw.touching(2)
+    box = next(b for b in pw.boxes if b.sector == "s1")
+    cx, cy = (box.xmin + box.xmax) / 2, (box.ymin + box.ymax) / 2
+    pw.add_robot(3, cx, box.ymax + pw.radius + 0.3, -math.pi / 2)  # north of it, facing south
+    pw.command(3, 0.5, 0.0)
+    run(pw, 3.0)
+    assert "furniture" in pw.touching(3)
