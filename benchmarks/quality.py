@@ -1,7 +1,7 @@
 """Plan quality: every planner side by side on generated offices, against the optimum.
 
-Run `python benchmarks/quality.py` (about 10 minutes on 2 loaded cores; `--quick` for a
-smoke run). For offices from `shared.core.worldgen` (back doors on, as `nashteam worldgen`
+Run `python benchmarks/quality.py` (its wall time is the first lines of quality.md;
+`--quick` for a smoke run). For offices from `shared.core.worldgen` (back doors on, as `nashteam worldgen`
 makes them) of two sizes, `--seeds` seeds each, teams of 1..8 robots starting spread
 out (distinct sectors) and all together (one room, the usual deployment), every planner
 plays the logical simulator in event mode (`shared.core.logsim`, the paper's first-finisher
@@ -10,7 +10,9 @@ unit speed until the last goal sector is first entered), total energy (eq. 2 wei
 length, all robots), stages, redundant entries (entries into goal sectors already
 visited) and planning time per stage. `optimal` is the offline minimum of the same
 completion time (shared.core.planners.optimal) on the small offices. Medians with the
-interquartile range; ratios are medians of per-world ratios.
+interquartile range; ratios are medians of per-world ratios. `optimal` rows are not runs:
+their status says whether the bound held (finite, and no planner's run of that team
+finished sooner).
 
 Writes benchmarks/results/quality.md and quality.png (unless --no-write).
 """
@@ -18,6 +20,7 @@ Writes benchmarks/results/quality.md and quality.png (unless --no-write).
 from __future__ import annotations
 
 import argparse
+import math
 import multiprocessing
 import platform
 import statistics
@@ -36,6 +39,7 @@ PLANNERS = ("game", "game-time", "uncoordinated", "greedy", "lookahead")
 SIZES = {"small": 5, "medium": 16}  # rooms
 STARTS = ("spread", "together")
 OUT = Path(__file__).resolve().parent / "results"
+BOUND_TOL = 1e-5  # metres: a run beats the offline optimum only by more than this
 
 
 class _Timed(Planner):
@@ -76,9 +80,18 @@ def _job(task) -> list[dict]:
             if len(unexplored) <= MAX_SECTORS and size == "small":
                 t = time.perf_counter()
                 opt = optimal_makespan(m, verts, [r.position for r in starts], unexplored)
+                ms = 1e3 * (time.perf_counter() - t)
+                # an offline bound, not a run: it holds if it is finite and no planner's
+                # run of this very team finished sooner (by more than the runs' rounding:
+                # positions enter every stage in micrometres, so makespans differ from the
+                # bound's exact arithmetic by up to ~1e-6 m)
+                runs = [r["time"] for r in out if (r["start"], r["n"]) == (start, n)
+                        and r["planner"] in PLANNERS and r["status"] == "complete"]
+                status = ("infinite" if not math.isfinite(opt) else
+                          "beaten" if any(x < opt - BOUND_TOL for x in runs) else "bound")
                 out.append(dict(size=size, seed=seed, start=start, n=n, planner="optimal",
-                                status="complete", time=opt, energy=None, stages=None,
-                                redundant=None, ms=1e3 * (time.perf_counter() - t)))
+                                status=status, time=opt, energy=None, stages=None,
+                                redundant=None, ms=ms))
     return out
 
 
@@ -116,10 +129,19 @@ def report(rows: list[dict], teams, seeds: int, cmd: str, secs: float) -> str:
          f"small offices only, at most {MAX_SECTORS} unexplored sectors). Cells: median (IQR). "
          "Offices: `generate(rooms, seed, back_door=0.2)`, small = 5 rooms (9 sectors), "
          "medium = 16 rooms (~26 sectors).", ""]
-    bad = [r for r in rows if r["status"] != "complete"]
-    L.append(f"Runs: {len(rows)}; not complete: {len(bad)}"
+    runs = [r for r in rows if r["planner"] != "optimal"]
+    bounds = [r for r in rows if r["planner"] == "optimal"]
+    bad = [r for r in runs if r["status"] != "complete"]
+    L.append(f"Planner runs: {len(runs)}; not complete: {len(bad)}"
              + (" (" + ", ".join(f"{r['planner']} {r['size']} s{r['seed']} {r['start']} N={r['n']}: "
-                                 f"{r['status']}" for r in bad[:10]) + ")" if bad else "") + "")
+                                 f"{r['status']}" for r in bad[:10]) + ")" if bad else "") + ".  ")
+    beaten = [r for r in bounds if r["status"] != "bound"]
+    L.append(f"Offline optima (`optimal`, not runs): {len(bounds)}; not a valid lower bound "
+             f"(infinite, or some planner's run of that team finished more than {BOUND_TOL:g} m "
+             f"sooner): {len(beaten)}"
+             + (" (" + ", ".join(f"{r['size']} s{r['seed']} {r['start']} N={r['n']}: {r['status']}"
+                                 for r in beaten[:10]) + ")" if beaten else "") + ".")
+    L += ["", "## Summary (computed from the tables below)", ""] + summary(rows, teams)
     L += ["", "## Completion time", ""]
     for size in SIZES:
         for start in STARTS:
@@ -163,6 +185,72 @@ def report(rows: list[dict], teams, seeds: int, cmd: str, secs: float) -> str:
                         ("lookahead", "uncoordinated"), ("game", "greedy"), ("game-time", "optimal"),
                         ("greedy", "optimal"), ("lookahead", "optimal"))) + " |")
     return "\n".join(L) + "\n"
+
+
+def _ratio(rows, size, start, n, a, b):
+    ra = {r["seed"]: r["time"] for r in rows if (r["size"], r["start"], r["n"], r["planner"])
+          == (size, start, n, a)}
+    rb = {r["seed"]: r["time"] for r in rows if (r["size"], r["start"], r["n"], r["planner"])
+          == (size, start, n, b)}
+    xs = [ra[s] / rb[s] for s in ra if s in rb and rb[s] > 1e-9]
+    return statistics.median(xs) if xs else None
+
+
+def _median(rows, key, **kw):
+    xs = [r[key] for r in rows if all(r[k] == v for k, v in kw.items())]
+    return statistics.median(xs) if xs else None
+
+
+def summary(rows, teams) -> list[str]:
+    """The claims the README makes, each computed over every cell it covers."""
+    cells = [(size, start, n) for size in SIZES for start in STARTS for n in teams]
+    out = []
+    g = {c: _ratio(rows, *c, "game", "uncoordinated") for c in cells}
+    lo, hi = min(g.values()), max(g.values())
+    near = [f"{c[0]} {c[1]} N={c[2]}: {v:.2f}" for c, v in g.items() if v < 1.10]
+    out.append(f"- `game` / `uncoordinated` completion time, all {len(cells)} cells: "
+               f"{lo:.2f}-{hi:.2f}; cells below 1.10: {len(near)}"
+               + (f" ({'; '.join(near)})" if near else "") + ".")
+    best = {c: min(PLANNERS, key=lambda p: _median(rows, "time", size=c[0], start=c[1], n=c[2],
+                                                   planner=p)) for c in cells}
+    counts = {p: sum(1 for b in best.values() if b == p) for p in PLANNERS}
+    out.append("- planner with the least median completion time, per cell (ties: first in "
+               f"{', '.join(PLANNERS)}): " + ", ".join(f"{p} {k}" for p, k in counts.items() if k)
+               + f" of {len(cells)}.")
+    for size in SIZES:
+        for start in STARTS:
+            gr = [_ratio(rows, size, start, n, "greedy", "uncoordinated") for n in teams if n >= 2]
+            out.append(f"- `greedy` / `uncoordinated`, {size} offices, robots {start}, N = 2-"
+                       f"{max(teams)}: {min(gr):.2f}-{max(gr):.2f}.")
+    for p in ("greedy", "lookahead", "game"):
+        rs = [_ratio(rows, "small", start, n, p, "optimal") for start in STARTS for n in teams]
+        rs = [x for x in rs if x is not None]
+        if rs:
+            out.append(f"- `{p}` / `optimal`, small offices, all N and starts: "
+                       f"{min(rs):.2f}-{max(rs):.2f}.")
+    for start in STARTS:
+        parts = []
+        for n in teams:
+            if n < 2:
+                continue
+            e = {p: _median(rows, "energy", size="medium", start=start, n=n, planner=p)
+                 for p in PLANNERS}
+            least = min(e, key=e.get)
+            parts.append(f"N={n} {least} ({e[least]:.1f}; game {e['game']:.1f})")
+        out.append(f"- least median total energy, medium offices, robots {start}: "
+                   + "; ".join(parts) + ".")
+    for size in SIZES:
+        parts = []
+        for n in teams:
+            if n < 4:
+                continue
+            b = min(PLANNERS, key=lambda p: _median(rows, "time", size=size, start="together",
+                                                    n=n, planner=p))
+            r = _ratio(rows, size, "together", n, b, "uncoordinated")
+            parts.append(f"N={n} {b} {100 * (1 - r):.0f} % less ({'met' if r <= 0.70 else 'missed'})")
+        out.append(f"- target >= 30 % less completion time than `uncoordinated`, 4+ robots "
+                   f"starting together, {size} offices: " + "; ".join(parts) + ".")
+    return out
 
 
 def plot(rows, teams, path: Path) -> None:
