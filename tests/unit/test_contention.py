@@ -18,8 +18,8 @@ from shared.core.planners import Planner
 from shared.core.quant import qpos
 from shared.core.stage import Body, Member, StageInput
 from shared.core.worldfile import load_world, parse_world
-from shared.wire.messages import Event, Pose
-from tests.unit.test_coordinator import pose, stages, world  # noqa: F401 (fixture)
+from shared.wire.messages import Event
+from tests.unit.test_coordinator import TINY, pose, stages
 
 pytestmark = pytest.mark.timeout(60)
 
@@ -42,6 +42,11 @@ CORRIDOR = {
     ],
     "goal": "all",
 }
+
+
+@pytest.fixture
+def world():
+    return parse_world(json.dumps(TINY), "tiny")
 
 
 @pytest.fixture

@@ -86,7 +86,7 @@ class Planner:
         except KeyError as e:
             raise PlanError(f"stage {stage.stage} names unknown vertex {e.args[0]!r}") from None
         return m, StageGame(m, verts, [x.position for x in stage.members], unexplored,
-                            stage.energy, banned), unexplored
+                            stage.energy, banned=banned), unexplored
 
     def plan(self, stage: StageInput) -> Plan:
         m, game, unexplored = self.game(stage)
