@@ -1,6 +1,6 @@
 """`nashteam report FILE --out DIR`: the reports of a run from its recording (or run folder).
 
-FILE is a recording (`nashteam record`, or a run folder's run.rec) or a `nashteam run`
+FILE is an MCAP recording (`nashteam record`, or a run folder's run.mcap) or a `nashteam run`
 folder. Writes operators.md, operators.csv, summary.md, report.json and trajectories.png
 (see `shared.tools.report`) into DIR and prints the operator table and the summary's head.
 """

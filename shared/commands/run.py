@@ -21,7 +21,7 @@ def configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("--timeout", type=float, default=300.0, help="wall seconds before giving up")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
     p.add_argument("--no-record", action="store_true",
-                   help="do not record the run's Zenoh traffic into run.rec")
+                   help="do not record the run's Zenoh traffic into run.mcap")
     p.add_argument("--no-report", action="store_true",
                    help="do not write the reports (operators.md/.csv, summary.md, trajectories.png)")
 

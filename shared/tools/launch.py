@@ -4,9 +4,11 @@ worldsim, the coordinator and one agent per robot are started as children (each 
 own process group, explicit 127.0.0.1 endpoints, multicast off), supervised until the
 coordinator ends the run, and stopped SIGINT -> SIGTERM -> SIGKILL. Everything lands in
 a run folder: each child's log, the stage log, the coordinator's summary and every
-agent status seen on the wire (statuses.jsonl), a recording of every sample under
-nashteam/<team>/** (run.rec, see shared.wire.recording) and the reports made from them
-(shared.tools.report: operators.md/.csv, summary.md/.json-like report.json, trajectories.png).
+agent status seen on the wire (statuses.jsonl), an MCAP recording of every sample under
+nashteam/<team>/** with the Foxglove channels derived from them (run.mcap, see
+shared.wire.recording and shared.tools.scene) and the reports made from them
+(shared.tools.report: operators.md/.csv, summary.md/.json-like report.json, trajectories.png,
+scene.png).
 At the end the operator table is printed in the paper's notation with the summary.
 """
 
@@ -86,17 +88,12 @@ def _start_sim(sup: Supervisor, cfg: TeamRun, ep: list[str]):
 
 @contextmanager
 def _observer(cfg: TeamRun, ep: list[str]):
-    """The launcher's own session: statuses.jsonl and, unless turned off, run.rec."""
+    """The launcher's own session: statuses.jsonl and, unless turned off, run.mcap."""
     with open_session(ZenohArgs(team=cfg.team, listen=(ep[2],), connect=(ep[0], ep[1]))) as obs, \
             open(cfg.run_dir / "statuses.jsonl", "w", encoding="utf-8") as out, \
             ExitStack() as stack:
         if cfg.record:
-            writer = stack.enter_context(Writer(cfg.run_dir / "run.rec", Header(
-                team=cfg.team, keyexpr=keys.team_all(cfg.team), started_ns=time.time_ns(),
-                world=cfg.world_arg, meta={"robots": list(cfg.robots), "seed": cfg.seed})))
-            recorder = Recorder(obs, writer, keys.team_all(cfg.team), cfg.team,
-                                poll_s=0.5).start()
-            stack.callback(recorder.close)
+            _record(stack, obs, cfg)
         lock = threading.Lock()
 
         def on_status(sample) -> None:
@@ -113,6 +110,19 @@ def _observer(cfg: TeamRun, ep: list[str]):
 
         obs.declare_subscriber(keys.all_status(cfg.team), on_status)
         yield obs
+
+
+def _record(stack: ExitStack, obs, cfg: TeamRun) -> None:
+    """run.mcap: every sample under the team's key expression and the derived channels."""
+    from shared.tools.scene import Scene
+
+    scene = Scene(cfg.team, world=cfg.world, world_name=cfg.world_arg)
+    writer = stack.enter_context(Writer(cfg.run_dir / "run.mcap", Header(
+        team=cfg.team, keyexpr=keys.team_all(cfg.team), started_ns=time.time_ns(),
+        world=cfg.world_arg, meta={"robots": list(cfg.robots), "seed": cfg.seed}),
+        derive=scene.take))
+    recorder = Recorder(obs, writer, keys.team_all(cfg.team), cfg.team, poll_s=0.5).start()
+    stack.callback(recorder.close)
 
 
 def _supervise(sup: Supervisor, co, cfg: TeamRun, deadline: float) -> None:

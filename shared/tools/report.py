@@ -2,7 +2,7 @@
 
 A run is read into `RunData` either from a recording alone (`load_recording`) or from a
 `nashteam run` folder (`load_run_dir`: the coordinator's stage log and the launcher's
-statuses.jsonl for stages and operators, the folder's run.rec for trajectories, doors
+statuses.jsonl for stages and operators, the folder's run.mcap for trajectories, doors
 and furniture). `compute(data)` turns it into one plain dict (report.json), and
 `write_reports` writes into a folder:
 
@@ -189,12 +189,12 @@ def _take_snapshot(d: RunData, kind: str, snap: object) -> None:
 
 def load_run_dir(run_dir: str | Path, world=None) -> RunData:
     """A `nashteam run` folder's report data: stage log and statuses.jsonl for stages and
-    operators, run.rec (if recorded) for trajectories, doors and furniture."""
+    operators, run.mcap (if recorded) for trajectories, doors and furniture."""
     from shared.wire.stagelog import replay
 
     run_dir = Path(run_dir)
     wname = world.name if hasattr(world, "name") else world
-    rec = run_dir / "run.rec"
+    rec = run_dir / "run.mcap"
     if rec.exists():
         d = load_recording(rec, world=wname)
     else:

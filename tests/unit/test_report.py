@@ -1,4 +1,4 @@
-"""Recording file format and the report computations, without processes."""
+"""The report computations, without processes (the recording format: test_recording.py)."""
 
 from __future__ import annotations
 
@@ -7,65 +7,8 @@ import sys
 
 import pytest
 
-from shared.wire.recording import Header, Record, RecordingError, Writer, read
 from shared.tools.report import (RunData, compute, operators_csv, operators_markdown, sequences,
                            write_reports)
-
-
-def _write(path, n=5):
-    with Writer(path, Header(team="t1", keyexpr="nashteam/t1/**", started_ns=7,
-                             world="paper-office", meta={"robots": [1]})) as w:
-        for i in range(n):
-            w.write(Record(1000 + i, f"nashteam/t1/agent/1/k{i}", "put", bytes([i]) * i))
-        w.write(Record(2000, "nashteam/t1/alive/agent/1", "alive", b""))
-
-
-def test_recording_round_trips_header_and_records(tmp_path):
-    p = tmp_path / "a.rec"
-    _write(p)
-    rec = read(p)
-    assert rec.warnings == []
-    assert rec.header.team == "t1" and rec.header.world == "paper-office"
-    assert rec.header.meta == {"robots": [1]}
-    assert [r.t_ns for r in rec.records] == [1000, 1001, 1002, 1003, 1004, 2000]
-    assert rec.records[3] == Record(1003, "nashteam/t1/agent/1/k3", "put", b"\x03\x03\x03")
-    assert rec.records[-1].kind == "alive"
-
-
-def test_a_truncated_tail_is_skipped_with_a_warning(tmp_path):
-    p = tmp_path / "a.rec"
-    _write(p)
-    data = p.read_bytes()
-    whole = read(p).records
-    full = len(whole)
-    header_end = 8 + int.from_bytes(data[:4], "big")
-    seen = set()
-    for cut in range(len(data) - 1, header_end - 1, -3):
-        p.write_bytes(data[:cut])
-        rec = read(p)
-        assert len(rec.records) < full
-        assert rec.records == whole[:len(rec.records)]
-        seen.add(len(rec.records))
-    assert len(seen) > 2  # prefixes of several lengths were recovered
-
-
-def test_a_corrupt_frame_ends_the_read(tmp_path):
-    p = tmp_path / "a.rec"
-    _write(p)
-    data = bytearray(p.read_bytes())
-    data[-3] ^= 0xFF
-    p.write_bytes(bytes(data))
-    rec = read(p)
-    assert len(rec.records) == 5 and "checksum" in rec.warnings[0]
-
-
-def test_not_a_recording_is_refused(tmp_path):
-    p = tmp_path / "x.rec"
-    p.write_bytes(b"hello world, not a recording")
-    with pytest.raises(RecordingError):
-        read(p)
-    with pytest.raises(RecordingError):
-        read(tmp_path / "missing.rec")
 
 
 def _status(robot, stage, action, inp="d", sol="s", **kw):
