@@ -15,7 +15,9 @@ and furniture). `compute(data)` turns it into one plain dict (report.json), and
 - `trajectories.png`: sectors and doors, clutter shaded, furniture, each robot's path
   in its own colour, its position at every stage start numbered, start and end marked
   (needs matplotlib, the `plot` extra; without it the tables are still written and a
-  note says why the figure is missing).
+  note says why the figure is missing);
+- `scene.png` (when read from an MCAP recording): the run's last scene drawn from the
+  recording's Foxglove channels alone (shared.tools.sceneplot), what Foxglove shows.
 
 Everything computed depends only on the samples' contents (ticks, not arrival times),
 so the live run, its recording and a replay of the recording give the same report.
@@ -57,6 +59,7 @@ class RunData:
     boxes: list[tuple[float, float, float, float]] = field(default_factory=list)
     tick_hz: float = DEFAULT_TICK_HZ
     source: str = ""
+    recording: str = ""  # the MCAP file read, if any (its Foxglove channels draw scene.png)
     warnings: list[str] = field(default_factory=list)
 
 
@@ -120,7 +123,7 @@ def load_recording(path: str | Path, world: str | None = None) -> RunData:
 
     warnings: list[str] = []
     header, records = iter_records(path, warnings)
-    d = RunData(team=header.team or "default", source=str(path))
+    d = RunData(team=header.team or "default", source=str(path), recording=str(path))
     d.world_name = world or header.world
     meta_robots = header.meta.get("robots") if isinstance(header.meta, dict) else None
     classify = _Classifier(d.team)
@@ -556,6 +559,28 @@ def _wrap(s: str, width: int) -> str:
     return "\n".join(out)
 
 
+def _scene_png(d: RunData, out: Path, notes: list[str]) -> list[Path]:
+    """scene.png: the recording's last scene drawn from its Foxglove channels."""
+    if not d.recording:
+        return []
+    from shared.wire.recording import RecordingError
+
+    try:
+        import matplotlib  # noqa: F401
+
+        from shared.tools.sceneplot import draw
+
+        draw(d.recording, out / "scene.png")
+    except ImportError as e:
+        notes.append(f"{e.name} is not installed (pip install 'nashteam[mcap,plot]'): "
+                     "no scene.png")
+        return []
+    except (RecordingError, ValueError, AttributeError, IndexError) as e:
+        notes.append(f"scene.png could not be drawn from {d.recording}: {e}")
+        return []
+    return [out / "scene.png"]
+
+
 def write_reports(d: RunData, out_dir: str | Path) -> tuple[list[Path], list[str]]:
     """Write every report into out_dir; return the files written and notes (e.g. no figure)."""
     out = Path(out_dir)
@@ -579,6 +604,7 @@ def write_reports(d: RunData, out_dir: str | Path) -> tuple[list[Path], list[str
             notes.append("world unknown: trajectories drawn without the map")
         figure(d, rep, png)
         written.append(png)
+    written += _scene_png(d, out, notes)
     rep_notes = rep["warnings"] + notes
     md = summary_markdown({**rep, "warnings": rep_notes})
     (out / "summary.md").write_text(md, encoding="utf-8")

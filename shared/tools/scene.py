@@ -400,8 +400,8 @@ class Scene:
 
     def _sector(self, fm, s, ts):
         seen = s.id in self.visited
-        grey = 0.92 - 0.55 * min(1.0, s.clutter)
-        rgb = (grey * 0.55, min(1.0, grey * 0.75 + 0.25), grey * 0.55) if seen else (grey,) * 3
+        grey = 0.96 - 0.45 * min(1.0, s.clutter)  # clutter: darker
+        rgb = (grey * 0.78, grey, grey * 0.78) if seen else (grey,) * 3  # visited: green
         label = s.name + (f" c={s.clutter:g}" if s.clutter > 0 else "") + (" ✓" if seen else "")
         return fm.SceneEntity(
             timestamp=ts, frame_id=FRAME, id=f"sector/{s.id}",
