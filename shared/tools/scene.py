@@ -13,7 +13,7 @@ WebSocket server. Schemas are the foxglove-sdk's own (protobuf FileDescriptorSet
 | `/robots` | foxglove.SceneUpdate | poses, statuses | each robot's body, heading and its current operator |
 | `/robot/<id>/pose` | foxglove.PoseInFrame | poses | the robot's pose in the `office` frame |
 | `/robot/<id>/trail` | foxglove.PosesInFrame | poses | the path so far (a point every 5 cm) |
-| `/robot/<id>/scan` | foxglove.LaserScan | scans | the 8 range rays, counter-clockwise from the heading |
+| `/robot/<id>/scan` | foxglove.LaserScan | scans | the 8 range rays, counter-clockwise from the heading, measured from the robot's centre (worldsim's rim ranges plus the radius) |
 | `/tf` | foxglove.FrameTransform | poses | office -> robot_<id> |
 | `/log` | foxglove.Log | stages, statuses, doors, end, liveliness | stage events and each robot's new operator |
 | `/robot/<id>/stats` | nashteam.RobotStats (JSON) | statuses | distance, energy, stage, plan ms: plottable |
@@ -30,7 +30,7 @@ import math
 from typing import Callable
 
 from shared.wire import keys
-from shared.wire.messages import DecodeError, DoorState, End, Pose, Scan, Stage, Status, decode
+from shared.wire.messages import DoorState, End, Pose, Scan, Stage, Status, decode
 from shared.wire.recording import Derived, Record, Schema
 
 __all__ = ["FRAME", "Scene", "schema_of", "JSON_SCHEMAS", "RAY_ANGLES"]
@@ -162,23 +162,20 @@ class Scene:
         self.stage: tuple[int, int, str, int, tuple[int, ...]] = (0, 0, "", 0, ())
         self.status = "running"
         self._office_dirty = True
-        self.errors = 0  # samples nashteam could not decode (their raw records are kept)
 
     # ---- input ------------------------------------------------------------------------
 
     def take(self, rec: Record) -> list[Derived]:
-        """The derived messages one raw record makes (possibly none)."""
+        """The derived messages one raw record makes (possibly none); raises (DecodeError,
+        ValueError) for a sample it cannot read, which the writer counts as not kept."""
         kind = self._kind(rec.key)
         out: list[Derived] = []
-        try:
-            if kind == "alive":
-                out += self._liveliness(rec)
-            elif rec.kind == "put" and kind in _HANDLERS:
-                out += _HANDLERS[kind](self, rec)
-            elif rec.kind == "reply" and kind in ("state", "world_state"):
-                self._snapshot(kind, rec.payload)
-        except (DecodeError, ValueError, TypeError, KeyError, IndexError):
-            self.errors += 1
+        if kind == "alive":
+            out += self._liveliness(rec)
+        elif rec.kind == "put" and kind in _HANDLERS:
+            out += _HANDLERS[kind](self, rec)  # DecodeError for a bad sample: the caller counts
+        elif rec.kind == "reply" and kind in ("state", "world_state"):
+            self._snapshot(kind, rec.payload)
         self._ensure_world()
         if self.world is not None and self._office_dirty:
             out.append(self.office(rec.t_ns))
@@ -280,10 +277,11 @@ class Scene:
         fm = _fox()
         s = decode(rec.payload, Scan)
         self._robot(s.robot)
+        rad = self.world.params.robot_diameter / 2 if self.world is not None else 0.0
         return [self._proto(f"/robot/{s.robot}/scan", fm.LaserScan(
             timestamp=_ts(rec.t_ns), frame_id=FRAME, pose=_pose(fm, s.x, s.y, s.theta, 0.1),
-            start_angle=RAY_ANGLES[0], end_angle=RAY_ANGLES[-1], ranges=list(s.ranges)),
-            rec.t_ns)]
+            start_angle=RAY_ANGLES[0], end_angle=RAY_ANGLES[-1],
+            ranges=[r + rad for r in s.ranges]), rec.t_ns)]  # from the centre, not the rim
 
     def _on_status(self, rec: Record) -> list[Derived]:
         st = decode(rec.payload, Status)
