@@ -21,6 +21,7 @@ import time
 from contextlib import ExitStack, contextmanager
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Callable
 
 from shared.wire import keys
 from shared.wire.messages import DecodeError, Status, decode
@@ -49,15 +50,21 @@ class TeamRun:
     report: bool = True
 
 
-def run_team(cfg: TeamRun) -> int:
+def run_team(cfg: TeamRun, on_line: Callable[[str, str], None] | None = None) -> int:
     """Start, supervise and stop the team; write the run folder. Exit 0 complete, 3
-    unreachable, 1 otherwise."""
+    unreachable, 1 otherwise. `on_line(child, line)` also sees every child's stdout line
+    as it arrives (benchmarks time them)."""
     cfg.run_dir.mkdir(parents=True, exist_ok=True)
     print(f"run folder: {cfg.run_dir}", flush=True)
     ep = [f"tcp/127.0.0.1:{p}" for p in free_ports(3 + len(cfg.robots))]
     progress = _Progress(list(cfg.robots), quiet=cfg.quiet)
     t0 = time.monotonic()
-    with Supervisor(log_dir=cfg.run_dir / "logs", on_line=progress.line) as sup:
+    def line(name: str, text: str) -> None:
+        progress.line(name, text)
+        if on_line is not None:
+            on_line(name, text)
+
+    with Supervisor(log_dir=cfg.run_dir / "logs", on_line=line) as sup:
         co = _start_sim(sup, cfg, ep)
         with _observer(cfg, ep):
             for i, rid in enumerate(cfg.robots):

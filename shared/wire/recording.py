@@ -417,6 +417,8 @@ class Recorder:
         self._thread: threading.Thread | None = None
         self.poll_s = poll_s
         self._next_poll = 0.0
+        self.flush_s = 1.0  # the sink is flushed at least this often
+        self._flushed = time.monotonic()
         ke = zenoh.KeyExpr(keyexpr)
         self._polled = [k for k in (keys.state(team), keys.world_state(team),
                                     keys.all_agent_states(team))
@@ -482,6 +484,9 @@ class Recorder:
         self._bell.wait(timeout)
         self._bell.clear()
         self.pump()
+        if now - self._flushed >= self.flush_s:  # a quiet team's last samples reach the file
+            self._flushed = now
+            self.writer.flush()
 
     def start(self) -> "Recorder":
         """Record on a background thread until `close()`."""
