@@ -66,15 +66,20 @@ class FoxgloveSink:
             return sorted(self._channels)
 
 
-class _Listener:
-    """Notes that a client subscribed to /office, so the map is sent again at once."""
+def _listener():
+    """A foxglove ServerListener (the SDK's defaults for every other callback) that notes
+    a client subscribing to /office, so the map is sent again at once."""
+    from foxglove.websocket import ServerListener
 
-    def __init__(self):
-        self.want_office = threading.Event()
+    class Listener(ServerListener):
+        def __init__(self):
+            self.want_office = threading.Event()
 
-    def on_subscribe(self, client, channel) -> None:
-        if channel.topic == "/office":
-            self.want_office.set()
+        def on_subscribe(self, client, channel) -> None:
+            if channel.topic == "/office":
+                self.want_office.set()
+
+    return Listener()
 
 
 def serve(session, team: str, world_name: str | None, *, host: str, port: int,
@@ -86,7 +91,7 @@ def serve(session, team: str, world_name: str | None, *, host: str, port: int,
     from shared.wire.runtime import announce_ready
 
     ctx = foxglove.Context()
-    listener = _Listener()
+    listener = _listener()
     server = foxglove.start_server(name=f"nashteam {team}", host=host, port=port,
                                    context=ctx, server_listener=listener)
     sink = FoxgloveSink(Scene(team, world_name=world_name or ""), ctx)

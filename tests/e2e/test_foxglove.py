@@ -93,7 +93,10 @@ def test_a_foxglove_client_gets_every_channel_of_a_live_team(tmp_path):
                     "--connect", ep[0], "--connect", ep[1], *t)).wait_ready(60)
             client.pump(time.monotonic() + 150, lambda c: TOPICS <= set(c.got) and any(
                 m["status"] == "complete" for m in c.got["/team"]))
-        sup.stop_all()
+        assert sup.stop_all()["view"] == 0
+    served = view.wait_line(lambda x: x.startswith("served "), 10)
+    assert "could not" not in served
+    assert not [x for x in view.lines if "failed" in x.lower() or "Traceback" in x], view.lines[-5:]
     assert client.ops[0] == "serverInfo"
     assert {c["topic"] for c in client.channels.values()} >= TOPICS
     missing = TOPICS - set(client.got)
