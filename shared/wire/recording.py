@@ -275,8 +275,13 @@ class _Stream:
         try:
             next(self._it)  # the MCAP header record
         except (InvalidMagic, Exception):  # noqa: B014 - anything: not an MCAP file
+            self._f.seek(0)
+            old = b"nashteam-rec" in self._f.read(256)
             self._f.close()
-            raise RecordingError(f"{path}: not an MCAP recording ({FORMAT})") from None
+            raise RecordingError(
+                f"{path}: not an MCAP recording ({FORMAT})" + (
+                    "; it is in the old nashteam-rec format, which this nashteam does not read "
+                    "(record the run again)" if old else "")) from None
     def records(self) -> Iterator[object]:
         try:
             while True:

@@ -101,7 +101,7 @@ def test_not_a_recording_is_refused(tmp_path):
         read(tmp_path / "missing.mcap")
     old = tmp_path / "old.rec"  # the nashteam-rec format of before: not read any more
     old.write_bytes(b"\x00\x00\x00\x10\x12\x34\x56\x78" + b"\x81\xa6format\xacnashteam-rec")
-    with pytest.raises(RecordingError, match="not an MCAP"):
+    with pytest.raises(RecordingError, match="not an MCAP.*old nashteam-rec format"):
         read(old)
 
 
