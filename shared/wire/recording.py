@@ -36,7 +36,7 @@ from pathlib import Path
 from typing import BinaryIO, Callable, Iterable, Iterator
 
 __all__ = ["FORMAT", "VERSION", "KINDS", "RAW_PREFIX", "RAW_ENCODING", "Record", "Header",
-           "Schema", "Derived", "RecordingError", "Writer", "Recording", "read",
+           "Schema", "Derived", "Message", "RecordingError", "Writer", "Recording", "read",
            "iter_records", "iter_messages", "counts", "Recorder"]
 
 FORMAT = "nashteam-mcap"
