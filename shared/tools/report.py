@@ -91,32 +91,6 @@ def _end_row(epoch: int, stage: int, status: str, visited, unreachable) -> dict:
             "unreachable": list(unreachable)}
 
 
-class _Classifier:
-    """Which message a key carries, from the team's key patterns (cached per key)."""
-
-    def __init__(self, team: str):
-        import zenoh
-
-        self._zk = zenoh.KeyExpr
-        self._pats = [(zenoh.KeyExpr(k), kind) for k, kind in (
-            (keys.stage(team), "stage"), (keys.end(team), "end"),
-            (keys.all_status(team), "status"), (keys.all_poses(team), "pose"),
-            (keys.all_doors(team), "door"), (keys.state(team), "state"),
-            (keys.world_state(team), "world_state"))]
-        self._cache: dict[str, str] = {}
-
-    def __call__(self, key: str) -> str:
-        kind = self._cache.get(key)
-        if kind is None:
-            try:
-                ke = self._zk(key)
-                kind = next((k for p, k in self._pats if p.intersects(ke)), "")
-            except Exception:  # an invalid key in a hand-made file
-                kind = ""
-            self._cache[key] = kind
-        return kind
-
-
 def load_recording(path: str | Path, world: str | None = None) -> RunData:
     """A run's report data from a recording alone."""
     from shared.wire.recording import iter_records
@@ -126,7 +100,7 @@ def load_recording(path: str | Path, world: str | None = None) -> RunData:
     d = RunData(team=header.team or "default", source=str(path), recording=str(path))
     d.world_name = world or header.world
     meta_robots = header.meta.get("robots") if isinstance(header.meta, dict) else None
-    classify = _Classifier(d.team)
+    classify = keys.Classifier(d.team)
     seen_stages: set[tuple[int, int]] = set()
     for rec in records:
         kind = classify(rec.key)

@@ -99,33 +99,6 @@ def _colour(fm, rgb, a: float = 1.0):
     return fm.Color(r=rgb[0], g=rgb[1], b=rgb[2], a=a)
 
 
-class _Classifier:
-    """Which message a key carries (cached per key)."""
-
-    def __init__(self, team: str):
-        import zenoh
-
-        self._zk = zenoh.KeyExpr
-        self._pats = [(zenoh.KeyExpr(k), kind) for k, kind in (
-            (keys.stage(team), "stage"), (keys.end(team), "end"),
-            (keys.all_status(team), "status"), (keys.all_poses(team), "pose"),
-            (keys.all_scans(team), "scan"), (keys.all_doors(team), "door"),
-            (keys.state(team), "state"), (keys.world_state(team), "world_state"),
-            (keys.all_alive(team), "alive"))]
-        self._cache: dict[str, str] = {}
-
-    def __call__(self, key: str) -> str:
-        kind = self._cache.get(key)
-        if kind is None:
-            try:
-                ke = self._zk(key)
-                kind = next((k for p, k in self._pats if p.intersects(ke)), "")
-            except Exception:  # an invalid key in a hand-made file
-                kind = ""
-            self._cache[key] = kind
-        return kind
-
-
 class _Robot:
     """What the scene keeps of one robot."""
 
@@ -153,7 +126,7 @@ class Scene:
         self.world_name = world_name or (world.name if world is not None else "")
         self._load = load if load is not None else _load_world
         self._load_tried: set[str] = set()
-        self._kind = _Classifier(team)
+        self._kind = keys.Classifier(team)
         self.robots: dict[int, _Robot] = {}
         self.visited: set[str] = set()
         self.doors: dict[str, bool] = {}

@@ -25,6 +25,7 @@ __all__ = [
     "agent_state", "state", "world_state", "pose", "scan", "cmd", "door", "control",
     "alive", "all_status", "all_events", "all_poses", "all_scans", "all_cmds", "all_doors",
     "all_control", "all_alive", "all_agent_states", "parse_robot", "parse_door", "parse_alive",
+    "Classifier",
 ]
 
 ROOT = "nashteam"
@@ -160,3 +161,32 @@ def parse_alive(key: str) -> tuple[str, str | None] | None:
     if len(parts) >= 4 and parts[2] == "alive":
         return parts[3], parts[4] if len(parts) > 4 else None
     return None
+
+
+class Classifier:
+    """Which message a key of `team` carries ("stage", "end", "status", "pose", "scan",
+    "door", "state", "world_state", "alive"; "" for none), cached per key."""
+
+    def __init__(self, team: str):
+        import zenoh
+
+        self._zk = zenoh.KeyExpr
+        self._pats = [(zenoh.KeyExpr(k), kind) for k, kind in (
+            (stage(team), "stage"), (end(team), "end"),
+            (all_status(team), "status"), (all_poses(team), "pose"),
+            (all_scans(team), "scan"), (all_doors(team), "door"),
+            (state(team), "state"), (world_state(team), "world_state"),
+            (all_alive(team), "alive"))]
+        self._cache: dict[str, str] = {}
+
+    def __call__(self, key: str) -> str:
+        kind = self._cache.get(key)
+        if kind is None:
+            try:
+                ke = self._zk(key)
+                kind = next((k for p, k in self._pats if p.intersects(ke)), "")
+            except Exception:  # an invalid key in a hand-made file
+                kind = ""
+            self._cache[key] = kind
+        return kind
+

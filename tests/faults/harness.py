@@ -42,7 +42,7 @@ import signal as _signal
 import threading
 import time
 import uuid
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
@@ -53,6 +53,7 @@ from shared.wire.messages import Control, encode
 from shared.wire.supervise import Child, Supervisor, free_ports, python_cmd
 from shared.wire.transport import ZenohArgs, open_session
 from shared.core.worldfile import load_world
+from tests.waiting import wait_until
 
 __all__ = ["Team", "StageLine", "EndLine", "Line", "monotonic_visited"]
 
@@ -345,14 +346,7 @@ class Team:
     def wait_for(pred: Callable[[], object], timeout: float, what: str,
                  interval: float = 0.05):
         """Poll pred until it returns something truthy; TimeoutError naming `what`."""
-        deadline = time.monotonic() + timeout
-        while True:
-            got = pred()
-            if got:
-                return got
-            if time.monotonic() > deadline:
-                raise TimeoutError(f"{what}: not within {timeout} s")
-            time.sleep(interval)
+        return wait_until(pred, timeout, what, interval)
 
     # ---- the wire ---------------------------------------------------------------------
 

@@ -8,7 +8,6 @@ stage signed "coordinator", a cmd for the current tick) are the secure deploymen
 from __future__ import annotations
 
 import threading
-import time
 
 import msgpack
 import pytest

@@ -10,7 +10,7 @@ import math
 import pytest
 
 from agent.parking import DOOR_CLEAR, PORTAL_CLEAR, ROBOT_CLEAR, park_spots
-from coordinator.state import MAX_TRIES, CoordinatorState, NewStage
+from coordinator.state import MAX_TRIES, NewStage
 from shared.core.actions import FD, GT, TD, WAIT, Action
 from shared.core.contention import blocking_doors, edge_failures, share_doors
 from shared.core.model import TRIES, Model
@@ -19,7 +19,7 @@ from shared.core.quant import qpos
 from shared.core.stage import Body, Member, StageInput
 from shared.core.worldfile import load_world, parse_world
 from shared.wire.messages import Event
-from tests.unit.test_coordinator import TINY, pose, stages
+from tests.unit.test_coordinator import TINY, pose, stages, started
 
 pytestmark = pytest.mark.timeout(60)
 
@@ -168,11 +168,7 @@ def test_a_robot_is_not_sent_straight_back_where_it_came_from_when_nothing_chang
 
 
 def test_the_coordinator_marks_where_a_robot_came_from_only_when_nothing_else_changed(world):
-    s = CoordinatorState(world, "t", 2)
-    s.on_worldsim(True, 0.0)
-    for r in (1, 2):
-        s.on_join(str(r), 0.0)
-        s.on_pose(pose(r), 0.0, r)
+    s = started(world, 2)
     first = s.current.input
     # robot 2 pushed into door d23 (no visit, no belief or membership change)
     s.on_pose(pose(1, tick=2), 0.0, 1)
@@ -209,11 +205,7 @@ def test_a_body_in_a_doorway_closes_the_door_until_it_is_seen_out(corridor):
 
 
 def test_the_coordinator_carries_dead_robots_as_bodies_and_ends_unreachable_behind_one(world):
-    s = CoordinatorState(world, "t", 3)
-    s.on_worldsim(True, 0.0)
-    for r in (1, 2, 3):
-        s.on_join(str(r), 0.0)
-        s.on_pose(pose(r), 0.0, r)
+    s = started(world, 3)
     # robot 3 dies in a corner of s1: a body, out of everyone's way
     s.on_pose(pose(3, x=0.5, y=3.5, tick=2), 0.0, 3)
     st = stages(s.on_leave("3", 0.0))[0].input
@@ -240,10 +232,7 @@ def _timeout(s, robot, target, tick, x=1.0, y=1.0):
 
 
 def test_a_repeated_timeout_weighs_then_excludes_its_edge_and_the_run_ends_unreachable(world):
-    s = CoordinatorState(world, "t", 1)
-    s.on_worldsim(True, 0.0)
-    s.on_join("1", 0.0)
-    s.on_pose(pose(1), 0.0, 1)
+    s = started(world, 1)
     counts = [_timeout(s, 1, "d12", tick=2 + k)[0].input.blocked for k in range(TRIES - 1)]
     assert counts == [(("s1", "d12", 1),), (("s1", "d12", 2),)]
     m = Planner(world).model_for(s.current.input)
@@ -255,10 +244,7 @@ def test_a_repeated_timeout_weighs_then_excludes_its_edge_and_the_run_ends_unrea
 
 
 def test_a_crossing_restores_an_edge_until_it_failed_max_tries_times(world):
-    s = CoordinatorState(world, "t", 1)
-    s.on_worldsim(True, 0.0)
-    s.on_join("1", 0.0)
-    s.on_pose(pose(1), 0.0, 1)
+    s = started(world, 1)
     tick = 2
     for _ in range(MAX_TRIES // (TRIES - 1)):
         for _ in range(TRIES - 1):
@@ -273,11 +259,7 @@ def test_a_crossing_restores_an_edge_until_it_failed_max_tries_times(world):
 
 
 def test_a_closed_door_seen_with_a_robot_in_it_is_a_robot_not_a_closed_door(world):
-    s = CoordinatorState(world, "t", 2)
-    s.on_worldsim(True, 0.0)
-    for r in (1, 2):
-        s.on_join(str(r), 0.0)
-        s.on_pose(pose(r), 0.0, r)
+    s = started(world, 2)
     cur = s.current.input
     s.on_pose(pose(2, vertex="d12", x=4.1, y=2.0, tick=2), 0.0, 2)  # robot 2 in the door
     s.on_pose(pose(1, tick=2), 0.0, 1)
@@ -296,11 +278,7 @@ def test_a_closed_door_seen_with_a_robot_in_it_is_a_robot_not_a_closed_door(worl
 
 
 def test_an_event_stage_waits_for_every_members_pose_of_its_tick(world):
-    s = CoordinatorState(world, "t", 2)
-    s.on_worldsim(True, 0.0)
-    for r in (1, 2):
-        s.on_join(str(r), 0.0)
-        s.on_pose(pose(r), 0.0, r)
+    s = started(world, 2)
     cur = s.current.input
     s.on_pose(pose(1, tick=5, x=1.5), 0.0, 1)
     ev = Event(sender="1", robot=1, epoch=1, stage=cur.stage, event="done", vertex="s1",
