@@ -79,6 +79,10 @@ class Coordinator:
             cfg.world, self.team, cfg.robots, rp, time.monotonic(), settle=cfg.settle,
             game=cfg.game, energy=cfg.energy, planner=cfg.planner)
         self.restart = self.state.restart
+        if self.restart:  # the crashed run's stages count in this run's END line and summary
+            before = _this_run(rp.records)
+            self.state.stages_sent += len(before)
+            self.state.reasons.update(r.get("reason", "?") for r in before)
 
     # ---- the loop -----------------------------------------------------------
 
@@ -359,6 +363,17 @@ class Coordinator:
             os.replace(tmp, p)
         except OSError as e:
             print(f"coordinator: cannot write summary {p}: {e}", file=sys.stderr, flush=True)
+
+
+def _this_run(records: list[dict]) -> list[dict]:
+    """The stage records after the log's last `end`: the stages of the run going on."""
+    out: list[dict] = []
+    for r in records:
+        if r.get("type") == "end":
+            out = []
+        elif r.get("type") == "stage":
+            out.append(r)
+    return out
 
 
 def _count(x) -> bool:

@@ -52,6 +52,9 @@ def build_parser(only: str | None = None) -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    from shared.wire.runtime import bind_to_parent
+
+    bind_to_parent()  # a supervised child never outlives its supervisor
     try:
         return _main(sys.argv[1:] if argv is None else argv)
     except KeyboardInterrupt:  # interrupted while still starting up

@@ -71,5 +71,7 @@ def run(args: argparse.Namespace) -> int:
         return run_node(cfg, stop)
     except LogError as e:
         raise UsageError(str(e)) from None
+    except UsageError:
+        raise
     except zenoh.ZError as e:  # e.g. the listen port is taken, nothing to connect to
         raise UsageError(f"cannot open the Zenoh session: {e}") from None

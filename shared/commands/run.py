@@ -4,6 +4,9 @@
 from __future__ import annotations
 
 import argparse
+import math
+import os
+import tempfile
 from datetime import datetime
 from pathlib import Path
 
@@ -40,10 +43,31 @@ def run(args: argparse.Namespace) -> int:
         keys.check_id(args.team, "team")
     except ValueError as e:
         raise UsageError(f"--team: {e}") from None
+    if args.rtf is not None and not (math.isfinite(args.rtf) and args.rtf >= 0):
+        raise UsageError(f"--rtf {args.rtf:g}: give a real-time factor >= 0 (0: unpaced)")
+    if not (math.isfinite(args.timeout) and args.timeout > 0):
+        raise UsageError(f"--timeout {args.timeout:g}: give a positive number of seconds")
     stamp = datetime.now().strftime("%Y%m%d-%H%M%S")
-    run_dir = Path(args.run_dir or Path("runs") / f"{stamp}-{world.name}").resolve()
+    run_dir = _writable_dir(Path(args.run_dir or Path("runs") / f"{stamp}-{world.name}").resolve())
     return run_team(TeamRun(world_arg=args.world, world=world,
                             robots=tuple(r.id for r in world.robots[:n]), run_dir=run_dir,
                             team=args.team, seed=args.seed, rtf=args.rtf, timeout=args.timeout,
                             quiet=args.quiet, record=not args.no_record,
                             report=not args.no_report))
+
+
+def _writable_dir(d: Path) -> Path:
+    """`d`, created if need be and known to take files; UsageError naming why not."""
+    from shared.errors import UsageError
+
+    if d.exists() and not d.is_dir():
+        raise UsageError(f"--run-dir {d}: exists and is not a folder")
+    try:
+        d.mkdir(parents=True, exist_ok=True)
+        with tempfile.NamedTemporaryFile(dir=d, prefix=".probe-"):
+            pass
+    except OSError as e:
+        raise UsageError(f"--run-dir {d}: cannot write there ({e.strerror or e})") from None
+    if not os.access(d, os.W_OK | os.X_OK):
+        raise UsageError(f"--run-dir {d}: cannot write there")
+    return d

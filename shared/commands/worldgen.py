@@ -17,6 +17,8 @@ from shared.core.worldgen import generate, rooms_for_vertices, to_json, vertex_c
 
 __all__ = ["configure", "run"]
 
+_MAX_ROBOTS = 200  # a team beyond this is not what the planner or the wire is sized for
+
 
 def configure(p: argparse.ArgumentParser) -> None:
     size = p.add_mutually_exclusive_group(required=True)
@@ -37,8 +39,8 @@ def run(args: argparse.Namespace) -> int:
     rooms = args.rooms if args.rooms is not None else rooms_for_vertices(args.vertices)
     if rooms < 1 or rooms > 5000:
         raise UsageError(f"--rooms {rooms}: use 1..5000 rooms")
-    if args.robots < 1:
-        raise UsageError(f"--robots {args.robots}: a team needs at least one robot")
+    if not 1 <= args.robots <= _MAX_ROBOTS:
+        raise UsageError(f"--robots {args.robots}: give 1..{_MAX_ROBOTS} robots")
     if not 0.0 <= args.back_door <= 1.0:
         raise UsageError(f"--back-door {args.back_door}: a probability is in [0, 1]")
     try:

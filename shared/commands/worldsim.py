@@ -3,12 +3,14 @@
 from __future__ import annotations
 
 import argparse
+import math
 
 from shared.wire.runtime import stop_event
 from shared.wire.transport import add_zenoh_args, zenoh_args
 
 __all__ = ["configure", "run", "parse_door"]
 
+_MAX_ROBOTS = 1000  # more bodies than any office holds; ids stay short key chunks
 _OPEN = {"open": True, "opened": True, "true": True, "1": True,
          "closed": False, "close": False, "false": False, "0": False}
 
@@ -67,10 +69,16 @@ def run(args: argparse.Namespace) -> int:
         if door not in known:
             raise UsageError(f"--door {door}: no such door in {world.name}; doors: "
                              + ", ".join(sorted(known)))
-    if args.robots is not None and args.robots < 0:
-        raise UsageError("--robots must be >= 0")
-    if (args.rtf is not None and args.rtf < 0) or args.idle_rtf < 0:
-        raise UsageError("--rtf and --idle-rtf must be >= 0")
+    if args.robots is not None and not 1 <= args.robots <= _MAX_ROBOTS:
+        raise UsageError(f"--robots {args.robots}: simulate 1..{_MAX_ROBOTS} robots")
+    for flag, x in (("--rtf", args.rtf), ("--idle-rtf", args.idle_rtf)):
+        if x is not None and not (math.isfinite(x) and x >= 0):
+            raise UsageError(f"{flag} {x:g}: give a real-time factor >= 0 (0: unpaced)")
+    for flag, x in (("--grace-ms", args.grace_ms), ("--cmd-timeout", args.cmd_timeout),
+                    ("--duration", args.duration), ("--sensor-range", args.sensor_range),
+                    ("--noise", args.noise)):
+        if not (math.isfinite(x) and x >= 0):
+            raise UsageError(f"{flag} {x:g}: give a finite number >= 0")
     if args.tick_hz <= 0 or args.physics_hz <= 0 or args.physics_hz % args.tick_hz:
         raise UsageError("--physics-hz must be a positive multiple of --tick-hz")
     lockstep = args.rtf is None

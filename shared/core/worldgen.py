@@ -236,8 +236,10 @@ def _place(rng: random.Random, sectors: list[Sector], doors: list[Door],
         if s.id not in used:
             used[s.id] = _slots(s, doors, diameter)
         if not used[s.id]:  # the sector is full: use the next one with room to spare
-            s = next(t for t in order[k + 1:] + order[:k]
-                     if used.setdefault(t.id, _slots(t, doors, diameter)))
+            s = next((t for t in order[k + 1:] + order[:k]
+                      if used.setdefault(t.id, _slots(t, doors, diameter))), None)
+            if s is None:
+                raise ValueError(f"{n} robots do not fit in the office")
         out.append(RobotStart(i + 1, s.id, used[s.id].pop(0)))
     return out
 

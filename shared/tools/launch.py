@@ -13,6 +13,7 @@ At the end the operator table is printed in the paper's notation with the summar
 from __future__ import annotations
 
 import json
+import signal
 import sys
 import threading
 import time
@@ -47,6 +48,36 @@ class TeamRun:
     report: bool = True
 
 
+class Interrupted(KeyboardInterrupt):
+    """`nashteam run` got SIGINT, SIGTERM or SIGHUP: stop the children, then exit 130."""
+
+
+@contextmanager
+def _interrupts():
+    """The first SIGINT/SIGTERM/SIGHUP raises Interrupted (the supervisor then stops every
+    child by its ladder); any further one SIGKILLs every child's group at once, so the
+    children are gone however impatient the user or the system is. (SIGKILL of the
+    launcher itself is the children's parent watch's job: shared.wire.runtime.)"""
+    holder: dict[str, Supervisor] = {}
+    count = [0]
+
+    def on_signal(signum, frame):
+        count[0] += 1
+        if count[0] == 1:
+            raise Interrupted(signal.Signals(signum).name)
+        sup = holder.get("sup")
+        if sup is not None:
+            sup.kill_all()
+
+    sigs = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+    old = {s: signal.signal(s, on_signal) for s in sigs}
+    try:
+        yield holder
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
+
+
 def run_team(cfg: TeamRun) -> int:
     """Start, supervise and stop the team; write the run folder. Exit 0 complete, 3
     unreachable, 1 otherwise."""
@@ -55,7 +86,9 @@ def run_team(cfg: TeamRun) -> int:
     ep = [f"tcp/127.0.0.1:{p}" for p in free_ports(3 + len(cfg.robots))]
     progress = _Progress(list(cfg.robots), quiet=cfg.quiet)
     t0 = time.monotonic()
-    with Supervisor(log_dir=cfg.run_dir / "logs", on_line=progress.line) as sup:
+    with _interrupts() as held, \
+            Supervisor(log_dir=cfg.run_dir / "logs", on_line=progress.line) as sup:
+        held["sup"] = sup
         co = _start_sim(sup, cfg, ep)
         with _observer(cfg, ep):
             for i, rid in enumerate(cfg.robots):
@@ -133,10 +166,11 @@ def _supervise(sup: Supervisor, co, cfg: TeamRun, deadline: float) -> None:
 
 def _finish(cfg: TeamRun, wall: float, codes: dict[str, int]) -> int:
     run_dir, robots = cfg.run_dir, list(cfg.robots)
-    summary = _read_json(run_dir / "summary.json")
+    odo = odometry(run_dir / "statuses.jsonl")
+    summary = _final_odometry(run_dir / "summary.json", odo)
     seqs = sequences(run_dir / "statuses.jsonl", robots)
     print(operator_table(seqs, robots))
-    print(_summary_text(summary, wall, codes, odometry(run_dir / "statuses.jsonl")))
+    print(_summary_text(summary, wall, codes, odo))
     (run_dir / "operators.json").write_text(json.dumps({str(r): seqs[r] for r in robots}, indent=1))
     if cfg.report:
         from shared.tools.report import load_run_dir, write_reports
@@ -193,6 +227,25 @@ def _summary_text(s: dict, wall: float, codes: dict[str, int], odo: dict[int, di
     if bad:
         lines.append("exit codes: " + ", ".join(f"{k}={v}" for k, v in bad.items()))
     return "\n".join(lines)
+
+
+def _final_odometry(path: Path, odo: dict[int, dict]) -> dict:
+    """summary.json with each robot's distance and energy from its last status.
+
+    The coordinator writes the summary when it ends the run, before the agents' final
+    statuses (sent as they stop) arrive; the launcher prints those, so it puts them into
+    the summary too: printed and written figures are the same."""
+    summary = _read_json(path)
+    robots = summary.get("robots")
+    if not isinstance(robots, dict) or not odo:
+        return summary
+    for r, d in odo.items():
+        robots.setdefault(str(r), {}).update(distance=d.get("distance", 0.0),
+                                             energy=d.get("energy", 0.0))
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(json.dumps(summary, indent=2, sort_keys=True) + "\n", encoding="utf-8")
+    tmp.replace(path)
+    return summary
 
 
 def _read_json(p: Path) -> dict:

@@ -137,14 +137,17 @@ def all_alive(team: str) -> str:
 
 
 def parse_robot(key: str) -> int | None:
-    """The robot id in .../agent/<id>/... or .../world/robot/<id>/..., else None."""
+    """The robot id in nashteam/<team>/agent/<id>/... or .../world/robot/<id>/..., else None.
+
+    Read at fixed positions, so a team named `agent` or `robot` parses like any other."""
     parts = str(key).split("/")
-    for marker in ("agent", "robot"):
-        if marker in parts:
-            i = parts.index(marker)
-            if i + 1 < len(parts) and parts[i + 1].isdigit():
-                return int(parts[i + 1])
-    return None
+    if len(parts) >= 4 and parts[0] == ROOT and parts[2] == "agent":
+        ident = parts[3]
+    elif len(parts) >= 5 and parts[0] == ROOT and parts[2:4] == ["world", "robot"]:
+        ident = parts[4]
+    else:
+        return None
+    return int(ident) if ident.isdigit() else None
 
 
 def parse_door(key: str) -> str | None:

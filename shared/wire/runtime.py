@@ -1,14 +1,58 @@
-"""Process plumbing every nashteam role shares: stop signals and the readiness line."""
+"""Process plumbing every nashteam role shares: stop signals, the readiness line, and the
+binding of a supervised child to its supervisor."""
 
 from __future__ import annotations
 
+import os
 import signal
 import sys
 import threading
+import time
 
-from shared.wire.supervise import READY
+from shared.wire.supervise import PARENT_ENV, PDEATHSIG_ENV, READY
 
-__all__ = ["stop_event", "announce_ready"]
+__all__ = ["stop_event", "announce_ready", "bind_to_parent"]
+
+_PR_SET_PDEATHSIG = 1
+_WATCH_S = 0.2  # how often the parent watch looks at the parent pid
+_EXIT_GRACE_S = 5.0  # after the parent died, a clean stop may take this long
+
+
+def bind_to_parent(environ=os.environ) -> int | None:
+    """Die with the supervisor that started this process, whatever signal it got.
+
+    Reads (and removes, so grandchildren do not inherit it) `NASHTEAM_PARENT_PID`. If it is
+    set: on Linux ask for SIGTERM when the parent dies (prctl PR_SET_PDEATHSIG), exit at
+    once if the parent is already gone, and start a daemon thread that watches the parent
+    pid: when it changes, SIGTERM to ourselves (the ordinary clean stop), and after 5 s
+    more a hard exit. Returns the parent pid, or None when not supervised."""
+    want = environ.pop(PARENT_ENV, None)
+    pdeath = environ.pop(PDEATHSIG_ENV, "0") == "1"
+    if not want or not want.isdigit():
+        return None
+    parent = int(want)
+    if pdeath and sys.platform.startswith("linux"):
+        try:
+            import ctypes
+
+            ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_PDEATHSIG, int(signal.SIGTERM), 0, 0, 0)
+        except (OSError, AttributeError):
+            pass  # the pid watch still works
+    if os.getppid() != parent:  # died between our fork and now
+        os._exit(1)
+    threading.Thread(target=_watch_parent, args=(parent,), name="parent-watch",
+                     daemon=True).start()
+    return parent
+
+
+def _watch_parent(parent: int) -> None:
+    while os.getppid() == parent:
+        time.sleep(_WATCH_S)
+    try:
+        os.kill(os.getpid(), signal.SIGTERM)
+    finally:
+        time.sleep(_EXIT_GRACE_S)
+        os._exit(1)
 
 
 def stop_event() -> threading.Event:

@@ -4,6 +4,11 @@ Each child runs in its own session (process group), so a signal reaches it and i
 children and never the supervisor. Readiness is a line on the child's stdout that
 starts with `READY` (every nashteam process prints one when its Zenoh entities are
 declared). Stopping escalates SIGINT, then SIGTERM, then SIGKILL, and always reaps.
+
+A child never outlives its supervisor: it is told the supervisor's pid
+(`NASHTEAM_PARENT_PID`), and a nashteam child binds itself to it at start
+(`shared.wire.runtime.bind_to_parent`: a parent-death signal and a watch of its parent
+pid), so it stops when the supervisor dies, whatever signal killed it.
 """
 
 from __future__ import annotations
@@ -20,14 +25,24 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, Callable
 
-__all__ = ["Child", "Supervisor", "free_ports", "READY", "python_cmd"]
+__all__ = ["Child", "Supervisor", "free_ports", "READY", "python_cmd", "PARENT_ENV",
+           "PDEATHSIG_ENV"]
 
 READY = "READY"
+PARENT_ENV = "NASHTEAM_PARENT_PID"  # the supervisor's pid, for the child's parent watch
+PDEATHSIG_ENV = "NASHTEAM_PDEATHSIG"  # "1": the child may ask for a parent-death signal
 
 
 def python_cmd(*args: str) -> list[str]:
-    """A command running `python -m shared.cli ARGS` with this interpreter."""
-    return [sys.executable, "-m", "shared.cli", *args]
+    """The command `nashteam ARGS` by this interpreter's installed entry point.
+
+    Never `python -m shared.cli`: that puts the current directory first on sys.path, so
+    a `shared/` folder there would be imported instead of the package. Without an entry
+    point (not installed) it runs the same interpreter with -P (no such path entry)."""
+    script = Path(sys.executable).with_name("nashteam")
+    if script.is_file() and os.access(script, os.X_OK):
+        return [str(script), *args]
+    return [sys.executable, "-P", "-m", "shared.cli", *args]
 
 
 def free_ports(n: int) -> list[int]:
@@ -138,8 +153,12 @@ class Supervisor:
         if self.log_dir is not None:
             self.log_dir.mkdir(parents=True, exist_ok=True)
             log = open(self.log_dir / f"{name}.log", "w", encoding="utf-8")
+        # a parent-death signal is sent when the *thread* that forked dies: only ask for
+        # one from the main thread (the pid watch covers the others)
+        bind = {PARENT_ENV: str(os.getpid()),
+                PDEATHSIG_ENV: "1" if threading.current_thread() is threading.main_thread() else "0"}
         proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-                                bufsize=1, env={**self.env, **(env or {})}, cwd=self.cwd,
+                                bufsize=1, env={**self.env, **bind, **(env or {})}, cwd=self.cwd,
                                 start_new_session=True)
         child = Child(name, cmd, proc, log=log, on_line=self.on_line)
         threading.Thread(target=child._pump, name=f"pump-{name}", daemon=True).start()
@@ -151,6 +170,12 @@ class Supervisor:
             if c.name == name:
                 return c
         raise KeyError(name)
+
+    def kill_all(self) -> None:
+        """SIGKILL every live child's process group at once (a second interrupt)."""
+        for c in self.children:
+            if c.alive():
+                c.signal(signal.SIGKILL)
 
     def stop_all(self, grace: float = 5.0) -> dict[str, int]:
         """Stop every child, newest first; return their exit codes by name."""

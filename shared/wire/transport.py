@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import re
 import threading
 from collections import deque
@@ -19,11 +20,14 @@ from dataclasses import dataclass, field
 
 __all__ = ["ZenohArgs", "add_zenoh_args", "zenoh_args", "check_endpoint", "make_config", "open_session", "Inbox",
            "DEFAULT_LEASE_MS", "DEFAULT_ROUTER_PORT", "KEEP_ALIVE_DIVISOR", "file_enables_multicast",
-           "check_keyexpr"]
+           "check_keyexpr", "check_config_file", "SessionError", "MAX_MESSAGE_BYTES"]
 
 DEFAULT_LEASE_MS = 2000
 DEFAULT_ROUTER_PORT = 7447
 KEEP_ALIVE_DIVISOR = 4  # a keep-alive every lease/4: three may be lost before the lease ends
+# the largest message Zenoh reassembles for us (its default is 1 GiB): a stage input of the
+# largest generated office is ~100 kB and decode() refuses anything over 1 MiB anyway
+MAX_MESSAGE_BYTES = (1 << 20) + (64 << 10)
 
 
 @dataclass(frozen=True, slots=True)
@@ -71,6 +75,8 @@ def zenoh_args(ns: argparse.Namespace) -> ZenohArgs:
         raise UsageError(str(e)) from None
     if ns.lease_ms is not None and ns.lease_ms <= 0:
         raise UsageError(f"--lease-ms {ns.lease_ms}: give a positive number of milliseconds")
+    if ns.zenoh_config:
+        check_config_file(ns.zenoh_config)
     return ZenohArgs(team=ns.team, mode=ns.mode or ("peer" if not ns.zenoh_config else ""),
                      connect=tuple(ns.connect), listen=tuple(ns.listen),
                      config_file=ns.zenoh_config,
@@ -104,6 +110,26 @@ def check_endpoint(ep: str, flag: str = "endpoint") -> str:
     return ep
 
 
+def _zenoh_reason(e: Exception) -> str:
+    """A Zenoh error's message on one line, without the Rust source location."""
+    text = " ".join(str(e).split())
+    return re.sub(r"\s+at /\S+\.rs:\d+\.?", "", text).strip() or type(e).__name__
+
+
+def check_config_file(path: str, flag: str = "--zenoh-config") -> None:
+    """A Zenoh JSON5 config file that exists and that Zenoh accepts; UsageError otherwise."""
+    import zenoh
+
+    from shared.errors import UsageError
+
+    if not os.path.isfile(path):
+        raise UsageError(f"{flag} {path}: no such file")
+    try:
+        zenoh.Config.from_file(path)
+    except zenoh.ZError as e:
+        raise UsageError(f"{flag} {path}: not a valid Zenoh config: {_zenoh_reason(e)}") from None
+
+
 def make_config(z: ZenohArgs):
     """A zenoh.Config from a file (if any) with the flags laid over it."""
     import zenoh
@@ -120,6 +146,7 @@ def make_config(z: ZenohArgs):
     elif not z.config_file and z.mode in ("peer", ""):
         # never listen on every interface by default
         c.insert_json5("listen/endpoints", json.dumps(["tcp/127.0.0.1:0"]))
+    c.insert_json5("transport/link/rx/max_message_size", json.dumps(MAX_MESSAGE_BYTES))
     if z.lease_ms:
         c.insert_json5("transport/link/tx/lease", json.dumps(z.lease_ms))
         c.insert_json5("transport/link/tx/keep_alive", json.dumps(KEEP_ALIVE_DIVISOR))
@@ -129,19 +156,23 @@ def make_config(z: ZenohArgs):
 
 
 _COMMENT = re.compile(r"//[^\n]*|/\*.*?\*/", re.S)
-_MULTICAST_ON = re.compile(r"""multicast["']?\s*:\s*\{[^{}]*?enabled["']?\s*:\s*true""", re.S)
 
 
 def file_enables_multicast(path: str) -> bool:
-    """Whether a JSON5 config file itself says `multicast: {enabled: true, ...}`.
+    """Whether a JSON5 config file turns multicast scouting on.
 
-    Zenoh's default is on; ours is off, so a file must turn it on explicitly."""
+    Zenoh's default is on; ours is off, so a file must say something about `multicast`
+    for Zenoh's reading of it (`scouting/multicast/enabled`, defaults included) to count."""
+    import zenoh
+
     try:
         with open(path, encoding="utf-8") as f:
             text = _COMMENT.sub("", f.read())
-    except OSError:
-        return False  # zenoh reports the unreadable file itself
-    return bool(_MULTICAST_ON.search(text))
+        if "multicast" not in text:
+            return False
+        return json.loads(zenoh.Config.from_file(path).get_json("scouting/multicast/enabled")) is True
+    except (OSError, ValueError, zenoh.ZError):
+        return False  # zenoh reports the unreadable or invalid file itself
 
 
 def check_keyexpr(s: str):
@@ -157,11 +188,39 @@ def check_keyexpr(s: str):
         raise UsageError(f"invalid key expression {s!r}: {why}") from None
 
 
+_SESSION_ERROR: list[type] = []
+
+
+def _session_error() -> type:
+    """SessionError: a UsageError (one line, exit 2) that is also a zenoh.ZError."""
+    if not _SESSION_ERROR:
+        import zenoh
+
+        from shared.errors import UsageError
+
+        class SessionError(UsageError, zenoh.ZError):
+            """The Zenoh session could not be opened (port taken, router unreachable, bad
+            config); printed as one line by the command, exit 2."""
+
+        _SESSION_ERROR.append(SessionError)
+    return _SESSION_ERROR[0]
+
+
+def __getattr__(name: str):
+    if name == "SessionError":
+        return _session_error()
+    raise AttributeError(name)
+
+
 def open_session(z: ZenohArgs):
-    """Open a Zenoh session (close it: use it in a `with` block)."""
+    """Open a Zenoh session (close it: use it in a `with` block). A session that cannot
+    be opened raises SessionError (a UsageError and a zenoh.ZError) naming why."""
     import zenoh
 
-    return zenoh.open(make_config(z))
+    try:
+        return zenoh.open(make_config(z))
+    except zenoh.ZError as e:
+        raise _session_error()(f"cannot open the Zenoh session: {_zenoh_reason(e)}") from None
 
 
 class Inbox:

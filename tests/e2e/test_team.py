@@ -62,6 +62,15 @@ def test_paper_scenario_as_processes_reproduces_table1(tmp_path):
         assert set(per_robot) == {1, 2, 3}, sid
         assert {d for d, _ in per_robot.values()} == {logged[sid]}, sid
         assert len({s for _, s in per_robot.values()}) == 1, sid
+    # the distances printed are those in summary.json (the agents' last statuses)
+    import re
+
+    printed = {int(r): (float(d), float(e)) for r, d, e in re.findall(
+        r"^robot (\d+): distance ([\d.]+) m, energy ([\d.]+)$", out.stdout, re.M)}
+    assert set(printed) == {1, 2, 3}
+    for r, (d, e) in printed.items():
+        rec = summary["robots"][str(r)]
+        assert (f"{rec['distance']:.2f}", f"{rec['energy']:.2f}") == (f"{d:.2f}", f"{e:.2f}"), r
     print(f"paper scenario: {len(logged)} stages, wall {wall:.1f} s")
 
 

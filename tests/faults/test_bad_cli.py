@@ -40,6 +40,23 @@ BAD = {
     "unknown subcommand": ["teleport"],
     "bad game": ["coordinator", "--game", "chess"],
     "lease not a number": ["agent", "--id", "1", "--lease-ms", "soon"],
+    "run --rtf -1": ["run", "paper-office", "--rtf", "-1"],
+    "run --rtf nan": ["run", "paper-office", "--rtf", "nan"],
+    "run --rtf inf": ["run", "paper-office", "--rtf", "inf"],
+    "run --timeout 0": ["run", "paper-office", "--timeout", "0"],
+    "run --timeout -1": ["run", "paper-office", "--timeout", "-1"],
+    "run --run-dir cannot be made": ["run", "paper-office", "--run-dir", "/proc/nashteam-run"],
+    "worldgen --robots 500": ["worldgen", "--rooms", "3", "--seed", "1", "--robots", "500",
+                              "-o", "/dev/null"],
+    "worldgen robots beyond the office": ["worldgen", "--rooms", "3", "--seed", "1",
+                                          "--robots", "150", "-o", "/dev/null"],
+    "worldsim --robots 0": ["worldsim", "--robots", "0"],
+    "worldsim --rtf nan": ["worldsim", "--rtf", "nan"],
+    "missing zenoh config": ["agent", "--id", "1", "--zenoh-config", "/nonexistent/z.json5"],
+    "client cannot reach its router": ["agent", "--id", "1", "--mode", "client",
+                                       "--connect", _EP],
+    "worldsim client cannot reach its router": ["worldsim", "--mode", "client",
+                                                "--connect", _EP],
 }
 
 
@@ -59,6 +76,36 @@ def test_each_malformed_command_line_exits_2_with_one_clear_message():
         print(f"{name:40s} -> {r.returncode}: {msgs[0] if msgs else err[-1:]}")
     assert not bad, bad
     assert len(BAD) >= 15
+
+
+def test_run_dir_that_is_a_file_and_malformed_config_exit_2(tmp_path):
+    (tmp_path / "afile").write_text("x")
+    (tmp_path / "bad.json5").write_text('{ mode: "peer", listen: [')
+    cases = {"--run-dir is a file": ["run", "paper-office", "--run-dir", str(tmp_path / "afile")],
+             "malformed zenoh config": ["coordinator", "--zenoh-config", str(tmp_path / "bad.json5"),
+                                        "--log", str(tmp_path / "x.log")]}
+    for name, args in cases.items():
+        r = _run(args)
+        err = [ln for ln in r.stderr.splitlines() if ln.strip()]
+        print(f"{name:40s} -> {r.returncode}: {err}")
+        assert r.returncode == 2 and len(err) == 1 and "Traceback" not in r.stderr, (name, r.stderr)
+
+
+@pytest.mark.parametrize("role", [["worldsim"], ["agent", "--id", "1"], ["coordinator"]])
+def test_a_listen_port_in_use_exits_2_with_one_line(tmp_path, role):
+    import socket
+
+    with socket.socket() as held:
+        held.bind(("127.0.0.1", 0))
+        held.listen()
+        ep = f"tcp/127.0.0.1:{held.getsockname()[1]}"
+        r = subprocess.run(python_cmd(*role, "--listen", ep, "--log", str(tmp_path / "x.log"))
+                           if role[0] == "coordinator" else python_cmd(*role, "--listen", ep),
+                           capture_output=True, text=True, timeout=30, cwd=tmp_path)
+    err = [ln for ln in r.stderr.splitlines() if ln.strip()]
+    print(f"{role[0]} on a taken port -> {r.returncode}: {err}")
+    assert r.returncode == 2 and len(err) == 1 and "Traceback" not in r.stderr + r.stdout
+    assert "Address already in use" in err[0]
 
 
 def test_run_with_a_bad_team_name_exits_2():

@@ -75,6 +75,8 @@ def test_coordinator_killed_and_restarted_recovers_and_completes(tmp_path, delet
     assert all(abs(v) < 0.02 for v, _ in r["resting"].values())
     _complete(r)
     assert r["log_epochs"] == ([2] if delete_log else [1, 2])
+    if not delete_log:  # the END line counts both coordinators' stages, as the log does
+        assert r["end"].stages == r["stages"], (r["end"], r["stages"])
 
 
 def test_worldsim_killed_and_restarted_restages_from_the_new_poses(tmp_path):

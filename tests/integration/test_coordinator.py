@@ -215,9 +215,11 @@ def test_coordinator_restarts_from_its_log_merges_agents_visited_and_ends(tmp_pa
             assert second.proc.wait(timeout=5) == 0
             for x in toks + qs:
                 x.undeclare()
-    assert any(ln.startswith("END status=complete stages=1 visited=12/12") for ln in second.lines)
+    # the run's stages: the first coordinator's (1.1, from its log) and the second's (2.2)
+    assert any(ln.startswith("END status=complete stages=2 visited=12/12") for ln in second.lines)
     summ = json.loads(summary.read_text())
     assert summ["status"] == "complete" and summ["epoch"] == 2 and summ["sim_time"] > 0
+    assert summ["stages"] == 2 and summ["reasons"] == {"start": 1, "restart": 1}
     from shared.wire.stagelog import replay
 
     rp = replay(log)

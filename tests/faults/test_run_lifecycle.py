@@ -1,0 +1,123 @@
+"""`nashteam run` never leaves a process behind, whatever happens to it, and starts its
+children by the installed entry point (a `shared/` folder in the current directory is
+never imported instead of the package)."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import time
+from pathlib import Path
+
+import pytest
+
+from shared.wire.supervise import python_cmd
+
+pytestmark = [pytest.mark.timeout(180), pytest.mark.slow]
+
+
+def _children(pid: int) -> list[int]:
+    """The pids whose parent is `pid` (from /proc)."""
+    out = []
+    for d in Path("/proc").iterdir():
+        if not d.name.isdigit():
+            continue
+        try:
+            stat = (d / "stat").read_text()
+        except OSError:
+            continue
+        ppid = int(stat.rsplit(")", 1)[1].split()[1])
+        if ppid == pid:
+            out.append(int(d.name))
+    return out
+
+
+def _alive(pid: int) -> bool:
+    try:
+        stat = Path(f"/proc/{pid}/stat").read_text()
+    except OSError:
+        return False
+    return stat.rsplit(")", 1)[1].split()[0] != "Z"  # a zombie is dead, only not reaped
+
+
+class _Run:
+    """`nashteam run tiny` in its own session, its stdout read line by line."""
+
+    def __init__(self, tmp: Path, *extra: str, cwd: Path | None = None):
+        self.proc = subprocess.Popen(
+            python_cmd("run", "tiny", "--run-dir", str(tmp / "run"), "--no-report",
+                       "--timeout", "120", *extra),
+            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=cwd or tmp,
+            start_new_session=True)
+        self.lines: list[str] = []
+
+    def wait_for(self, prefix: str, timeout: float = 60.0) -> str:
+        deadline = time.monotonic() + timeout
+        for line in self.proc.stdout:
+            self.lines.append(line.rstrip())
+            if line.startswith(prefix):
+                return line
+            if time.monotonic() > deadline:
+                break
+        raise AssertionError(f"no {prefix!r} line; got {self.lines[-20:]}")
+
+    def close(self) -> None:
+        if self.proc.poll() is None:
+            os.killpg(self.proc.pid, signal.SIGKILL)
+        self.proc.wait(10)
+        self.proc.stdout.close()
+
+
+def _gone_within(pids: list[int], timeout: float) -> float:
+    t0 = time.monotonic()
+    while any(_alive(p) for p in pids):
+        if time.monotonic() - t0 > timeout:
+            left = [p for p in pids if _alive(p)]
+            for p in left:  # do not leave them to the next test either
+                os.kill(p, signal.SIGKILL)
+            raise AssertionError(f"children {left} outlived `nashteam run`")
+        time.sleep(0.05)
+    return time.monotonic() - t0
+
+
+@pytest.mark.parametrize("how", ["SIGTERM", "SIGINT-twice", "SIGKILL", "SIGHUP"])
+def test_every_child_dies_with_nashteam_run(tmp_path, how):
+    run = _Run(tmp_path)
+    try:
+        run.wait_for("STAGE")
+        kids = _children(run.proc.pid)
+        assert len(kids) == 4, kids  # worldsim, coordinator, two agents
+        t0 = time.monotonic()
+        if how == "SIGINT-twice":
+            run.proc.send_signal(signal.SIGINT)
+            time.sleep(0.05)
+            run.proc.send_signal(signal.SIGINT)
+        else:
+            run.proc.send_signal(getattr(signal, how))
+        rc = run.proc.wait(30)
+        took = _gone_within(kids, 15.0)
+        print(f"\n{how}: launcher exit {rc} after {time.monotonic() - t0:.2f} s, "
+              f"children gone {took:.2f} s after that")
+        if how != "SIGKILL":
+            assert rc == 130, run.lines[-10:]
+        if how == "SIGINT-twice":
+            assert time.monotonic() - t0 < 5.0  # the second interrupt does not wait the ladder
+    finally:
+        run.close()
+
+
+def test_run_works_from_a_folder_that_has_its_own_shared_package(tmp_path):
+    fake = tmp_path / "shared"
+    (fake / "core").mkdir(parents=True)
+    (fake / "__init__.py").write_text("")
+    (fake / "cli.py").write_text("raise SystemExit('the wrong shared package')\n")
+    run = _Run(tmp_path)
+    try:
+        run.wait_for("status:", 120)
+        rc = run.proc.wait(30)
+    finally:
+        run.close()
+    assert rc == 0, run.lines[-20:]
+    assert "status: complete" in run.lines
+    assert not any("Traceback" in ln or "wrong shared" in ln for ln in run.lines)
