@@ -15,8 +15,14 @@ logs and broadcasts in order. The rules are those of docs/protocol.md:
   of its members (duplicates, stale or future stage ids, non-members and events whose
   key names another robot are ignored and counted), and when a robot joins (once it
   has a pose) or a stage member leaves;
-- visited grows by every goal sector a member's pose (or own event) has been in;
-- a `failed` event naming door D sets o_D := o_D / 4, and below 0.01 to 0; a `failed`
+- evidence, not claims: visited grows by every goal sector a member's *pose* (worldsim's
+  localisation) has been in, never by what an event says; an event whose vertex is not
+  the one the poses show for its robot at its tick is dropped and counted
+  (`event_vertex_mismatch`, `event_no_evidence`), and the stage it triggers places its
+  robot at that pose, not at the position the event claims;
+- a `failed` event naming door D sets o_D := o_D / 4, and below 0.01 to 0, when the pose
+  of its tick shows its robot at D (in D or one of D's sectors, within DOOR_EVIDENCE_M of
+  its centre; else `event_door_far`, and it counts like a timeout); a `failed`
   "timeout" of an action on edge (v, t) counts one failure of that edge (the stage
   input's `blocked`; the planners weigh and then leave out failing edges), a failure
   count returns to 0 when a pose shows a robot crossing the edge, and an edge that failed
@@ -34,7 +40,7 @@ logs and broadcasts in order. The rules are those of docs/protocol.md:
 
 from __future__ import annotations
 
-from collections import Counter
+from collections import Counter, deque
 from dataclasses import dataclass, field, replace
 
 from shared.wire.messages import End, Event, Pose, Status
@@ -47,6 +53,7 @@ from shared.core.world import Point, World
 __all__ = [
     "NewStage", "RunEnd", "Report", "Output", "RobotView", "CoordinatorState",
     "COMPLETE", "UNREACHABLE", "BELIEF_FLOOR", "BELIEF_FACTOR", "SENDER", "MAX_TRIES",
+    "DOOR_EVIDENCE_M", "POSE_HISTORY",
 ]
 
 COMPLETE, UNREACHABLE = "complete", "unreachable"
@@ -54,6 +61,10 @@ BELIEF_FACTOR = 4  # o := o / 4 on a failed event naming the door
 BELIEF_FLOOR = 0.01  # below this a door is known closed (o = 0)
 SENDER = "coordinator"
 MAX_TRIES = 2 * TRIES  # failures of one edge over the whole run after which it stays out
+# a robot reporting door D closed must stand this close to D's centre (the controller
+# judges a door within 1.3 m of it; the rest is margin for the robot's own size)
+DOOR_EVIDENCE_M = 2.0
+POSE_HISTORY = 256  # poses kept per robot to check an event against the pose of its tick
 
 
 @dataclass(frozen=True, slots=True)
@@ -155,6 +166,7 @@ class CoordinatorState:
         self.t_last: float | None = None
         self._checks = _StageChecks()
         self._seen_events: set[tuple] = set()
+        self._history: dict[int, deque] = {r: deque(maxlen=POSE_HISTORY) for r in ids}
         self._planner = Planner(world)
         self.failures: dict[tuple[str, str], int] = {}  # edge -> failures since last crossed
         self.tries: Counter[tuple[str, str]] = Counter()  # edge -> failures in the whole run
@@ -215,6 +227,8 @@ class CoordinatorState:
                 self.world_lost = True
                 for rv in self.robots.values():
                     rv.pose = None
+                for h in self._history.values():
+                    h.clear()
             return []
         return self.on_tick(now)
 
@@ -235,6 +249,7 @@ class CoordinatorState:
         old = rv.pose
         had_pose = old is not None
         rv.pose = pose
+        self._history[pose.robot].append(pose)
         if old is not None and old.vertex != pose.vertex:
             self._crossed(old.vertex, pose.vertex)
         self.t_last = pose.t if self.t_last is None else max(self.t_last, pose.t)
@@ -251,7 +266,8 @@ class CoordinatorState:
             return self._restage("join", now)
         if self._deferred is not None and self._poses_reached(self._deferred[1].tick):
             reason, ev = self._deferred
-            return self._restage(reason, now, sender=ev)
+            self._deferred = None
+            return self._restage(reason, now, sender=ev) if self._evident(ev) else []
         if grew:
             return self._check_end()
         return []
@@ -290,13 +306,10 @@ class CoordinatorState:
             self.drops["event_future"] += 1
             return []
         self._seen_events.add(seen)
-        if ev.event == "failed":
-            self._failed.append(ev)  # learned from once the poses of its tick are in
-        self._visit(ev.vertex)
         if ev.tick >= 0 and not self._poses_reached(ev.tick):
             self._deferred = (ev.event, ev)  # formed once every member's pose reached ev.tick
             return []
-        return self._restage(ev.event, now, sender=ev)
+        return self._restage(ev.event, now, sender=ev) if self._evident(ev) else []
 
     def on_status(self, st: Status, now: float, key_robot: int | None = None) -> list[Output]:
         """An agent's status: its metrics, and the digest checks of the current stage."""
@@ -440,6 +453,9 @@ class CoordinatorState:
         for ev in failed:
             if ev.door and ev.door not in self.beliefs:
                 self.drops["event_unknown_door"] += 1
+            elif ev.door and not self._door_evident(ev):
+                self.drops["event_door_far"] += 1  # no evidence for the door: an edge failure
+                self._learn_timeout(ev, cur)
             elif ev.door and not self._robot_in_door(ev.door, ev.robot):
                 self._drop_belief(ev.door)
             elif ev.door or ev.reason == "timeout":
@@ -467,6 +483,34 @@ class CoordinatorState:
         failed MAX_TRIES times in this run (then it stays out: no failure repeats forever)."""
         if (a, b) in self.failures and self.tries[(a, b)] < MAX_TRIES:
             del self.failures[(a, b)]
+
+    def _pose_at(self, robot: int, tick: int) -> Pose | None:
+        """worldsim's pose of `robot` at `tick` (the newest for tick -1), from the history;
+        None when it has none for that tick."""
+        hist = self._history[robot]
+        if tick < 0:
+            return hist[-1] if hist else None
+        return next((p for p in reversed(hist) if p.tick == tick), None)
+
+    def _evident(self, ev: Event) -> bool:
+        """The poses back the event: its robot was in the vertex it claims at its tick.
+        Otherwise it is dropped and counted and triggers nothing."""
+        p = self._pose_at(ev.robot, ev.tick)
+        if p is None:
+            self.drops["event_no_evidence"] += 1
+            return False
+        if p.vertex != ev.vertex:
+            self.drops["event_vertex_mismatch"] += 1
+            return False
+        if ev.event == "failed":
+            self._failed.append(ev)  # learned from at the restage, by its own rule
+        return True
+
+    def _door_evident(self, ev: Event) -> bool:
+        """The pose of the event's tick shows its robot at the door it reports closed."""
+        d, p = self.world.door(ev.door), self._pose_at(ev.robot, ev.tick)
+        return (p is not None and p.vertex in (d.id, *d.sectors)
+                and (p.x - d.cx) ** 2 + (p.y - d.cy) ** 2 <= (d.radius + DOOR_EVIDENCE_M) ** 2)
 
     def _poses_reached(self, tick: int) -> bool:
         return all(self.robots[r].pose.tick >= tick for r in self.members)
@@ -523,10 +567,9 @@ class CoordinatorState:
         ms = []
         for r in members:
             p = self.robots[r].pose
-            if sender is not None and sender.robot == r:
-                ms.append(Member(r, sender.vertex, sender.x_um, sender.y_um))
-            else:
-                ms.append(Member.at(r, p.vertex, Point(p.x, p.y)))
+            if sender is not None and sender.robot == r:  # the pose of its event's tick
+                p = self._pose_at(r, sender.tick) or p
+            ms.append(Member.at(r, p.vertex, Point(p.x, p.y)))
         ms = self._commitments(ms)
         bodies = tuple(Body(r, qpos(v.pose.x), qpos(v.pose.y)) for r, v in sorted(self.robots.items())
                        if v.pose is not None and r not in members)

@@ -22,15 +22,16 @@ def bind_to_parent(environ=os.environ) -> int | None:
     """Die with the supervisor that started this process, whatever signal it got.
 
     Reads (and removes, so grandchildren do not inherit it) `NASHTEAM_PARENT_PID`. If it is
-    set: on Linux ask for SIGTERM when the parent dies (prctl PR_SET_PDEATHSIG), exit at
-    once if the parent is already gone, and start a daemon thread that watches the parent
-    pid: when it changes, SIGTERM to ourselves (the ordinary clean stop), and after 5 s
-    more a hard exit. Returns the parent pid, or None when not supervised."""
+    set: exit at once if that supervisor is already gone; bind to the direct parent (the
+    supervisor, or a script it started, such as deploy/host-sim.sh): on Linux ask for
+    SIGTERM when it dies (prctl PR_SET_PDEATHSIG), and start a daemon thread that watches
+    the parent pid: when it changes, SIGTERM to ourselves (the ordinary clean stop), and
+    after 5 s more a hard exit. Returns the parent pid, or None when not supervised."""
     want = environ.pop(PARENT_ENV, None)
     pdeath = environ.pop(PDEATHSIG_ENV, "0") == "1"
     if not want or not want.isdigit():
         return None
-    parent = int(want)
+    parent = os.getppid()  # the direct parent: the supervisor, or a script it ran (deploy/)
     if pdeath and sys.platform.startswith("linux"):
         try:
             import ctypes
@@ -38,11 +39,21 @@ def bind_to_parent(environ=os.environ) -> int | None:
             ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_PDEATHSIG, int(signal.SIGTERM), 0, 0, 0)
         except (OSError, AttributeError):
             pass  # the pid watch still works
-    if os.getppid() != parent:  # died between our fork and now
+    if os.getppid() != parent or not _exists(int(want)):  # died between our fork and now
         os._exit(1)
     threading.Thread(target=_watch_parent, args=(parent,), name="parent-watch",
                      daemon=True).start()
     return parent
+
+
+def _exists(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
 
 
 def _watch_parent(parent: int) -> None:

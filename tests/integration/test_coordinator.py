@@ -102,13 +102,14 @@ def test_coordinator_process_stages_over_zenoh(tmp_path):
             assert si.visited == ("s4", "s9") and len(si.goal) == 12
             child.wait_line(lambda ln: ln.startswith("STAGE 1.1 reason=start members=1,2"), 5.0)
 
-            # robot 1 finishes first: stage 2, built with robot 1's own event position
+            # robot 1 finishes first: stage 2, with robot 1 where worldsim's pose has it
+            # (the position its event claims, 9.0, is not evidence)
             done = Event(sender="1", robot=1, epoch=1, stage=1, event="done", vertex="s4",
                          x_um=qpos(9.0), y_um=qpos(8.0))
             s.put(keys.event(TEAM, 1), encode(done))
             msg2, si2 = _next_stage(stages)
             assert (msg2.reason, msg2.stage) == ("done", 2)
-            assert si2.members[0].x_um == qpos(9.0)
+            assert si2.members[0].x_um == qpos(world.robots[0].position.x) != qpos(9.0)
 
             # the same event again, and a late one from robot 2: ignored, counted
             s.put(keys.event(TEAM, 1), encode(done))

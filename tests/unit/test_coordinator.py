@@ -127,7 +127,8 @@ def test_first_finisher_wins_and_late_duplicate_future_foreign_events_are_counte
     (ns,) = stages(s.on_event(event(1, 1, "done", vertex="s1", x=3.0, y=2.5), 1.0, 1))
     si = ns.input
     assert (ns.reason, si.stage) == ("done", 2)
-    assert si.members[0].x_um == qpos(3.0) and si.members[0].y_um == qpos(2.5)  # the sender's own
+    # the sender where worldsim's pose of the event's tick has it, not where it claims to be
+    assert si.members[0].x_um == qpos(1.0) and si.members[0].y_um == qpos(1.0)
     assert si.members[1].x_um == qpos(5.0)  # the others' latest pose
     assert s.on_event(event(2, 1, vertex="s2"), 1.1, 2) == []  # lost the race: stale
     assert s.on_event(event(1, 1), 1.2, 1) == []  # same event again: duplicate
@@ -138,6 +139,7 @@ def test_first_finisher_wins_and_late_duplicate_future_foreign_events_are_counte
     assert s.drops == {"event_stale": 1, "event_duplicate": 1, "event_future": 2,
                        "event_foreign": 1, "event_not_member": 1}
     assert s.current.input.stage == 2
+    s.on_pose(pose(2, vertex="d23", x=7.8, y=2.0, tick=2), 1.9, 2)  # the evidence first
     (ns3,) = stages(s.on_event(event(2, 2, "vertex", vertex="d23"), 2.0, 2))
     assert ns3.reason == "vertex" and ns3.input.stage == 3
     assert s.reasons == {"start": 1, "done": 1, "vertex": 1}
@@ -202,6 +204,7 @@ def test_end_complete_when_visited_covers_the_goal(world):
 def test_end_unreachable_when_a_failed_door_belief_drops_to_zero(world):
     s = started(world)
     n = 1
+    s.on_pose(pose(2, x=7.0, y=2.0, tick=2), 0.5, 2)  # in front of d23: evidence for it
     for want in (125_000, 31_250):
         n += 1
         (ns,) = stages(s.on_event(event(2, n - 1, "failed", vertex="s2", door="d23"), n, 2))
@@ -373,10 +376,71 @@ def test_bundled_tiny_world_ends_unreachable_once_both_doors_to_r1_are_known_clo
     s.on_pose(Pose("worldsim", 1, 1.0, 20, 5.0, 1.0, 0.0, "c2"), 1.0, 1)
     assert s.visited == {"c1", "r2", "c2"} and s.ended is None
     last = []
-    for door in ("d1-3",) * 4 + ("d1-2",) * 4:
+    # robot 1 in front of each door it reports closed (the poses' evidence for that door)
+    at = {"d1-3": ("c1", 2.0, 1.2), "d1-2": ("r2", 4.8, 4.0)}
+    for k, door in enumerate(("d1-3",) * 4 + ("d1-2",) * 4):
         assert s.ended is None
-        last = s.on_event(event(1, s.current.input.stage, "failed", vertex="c2", door=door,
-                                x=5.0, y=1.0), 2.0, 1)
+        v, x, y = at[door]
+        s.on_pose(Pose("worldsim", 1, 1.0 + k, 21 + k, x, y, 0.0, v), 1.5, 1)
+        last = s.on_event(event(1, s.current.input.stage, "failed", vertex=v, door=door,
+                                x=x, y=y), 2.0, 1)
     (end,) = last
     assert end.end.status == UNREACHABLE and end.end.unreachable == ("r1",)
     assert s.beliefs["d1-3"] == 0 and s.beliefs["d1-2"] == 0 and s.beliefs["d2-4"] == 500_000
+
+
+# ---- evidence, not claims ---------------------------------------------------------
+
+def _ev(r, stage, kind, vertex, tick, door="", x=1.0, y=1.0):
+    return Event(sender=str(r), robot=r, epoch=1, stage=stage, event=kind, vertex=vertex,
+                 x_um=qpos(x), y_um=qpos(y), door=door, tick=tick)
+
+
+def test_an_event_claiming_a_vertex_the_poses_do_not_show_is_dropped_and_visits_nothing(world):
+    s = started(world)
+    # robot 1's pose says s1 at tick 1; it claims to be done in s3, which nobody entered
+    for k in range(6):
+        assert s.on_event(_ev(1, 1, "done", "s3", 1), 1.0 + k, 1) == []
+    assert s.visited == {"s1", "s2"} and s.current.input.stage == 1 and s.ended is None
+    assert s.drops["event_vertex_mismatch"] == 6  # each one sent, counted
+    # the truth at that tick goes through, placed at its pose
+    (ns,) = stages(s.on_event(_ev(1, 1, "vertex", "s1", 1, x=3.3, y=3.3), 2.0, 1))
+    assert ns.input.members[0].x_um == qpos(1.0) and s.visited == {"s1", "s2"}
+
+
+def test_an_event_is_checked_against_the_pose_of_its_own_tick(world):
+    s = started(world)
+    s.on_pose(pose(1, vertex="d12", x=3.9, y=2.0, tick=2), 0.5, 1)
+    s.on_pose(pose(2, tick=2), 0.5, 2)
+    s.on_pose(pose(1, vertex="s2", x=4.6, y=2.0, tick=3), 0.6, 1)
+    s.on_pose(pose(2, tick=3), 0.6, 2)
+    assert s.on_event(_ev(1, 1, "done", "s2", 2), 1.0, 1) == []  # at tick 2 it was in d12
+    assert s.drops["event_vertex_mismatch"] == 1
+    assert s.on_event(_ev(1, 1, "failed", "s1", 99), 1.0, 1) == []  # a tick not yet posed: waits
+    assert s._deferred is not None
+    s.on_pose(pose(2, tick=99), 1.1, 2)
+    assert s.on_pose(pose(1, vertex="s2", x=4.6, y=2.0, tick=99), 1.2, 1) == []
+    assert s.drops["event_vertex_mismatch"] == 2 and s._deferred is None
+    (ns,) = stages(s.on_event(_ev(1, 1, "done", "d12", 2), 1.3, 1))
+    assert ns.input.members[0].vertex == "d12" and ns.input.members[0].x_um == qpos(3.9)
+
+
+def test_an_event_for_a_tick_without_a_pose_is_dropped(world):
+    s = started(world)
+    s.on_pose(pose(1, tick=500), 0.5, 1)
+    s.on_pose(pose(2, tick=500), 0.5, 2)
+    assert s.on_event(_ev(1, 1, "done", "s1", 7), 1.0, 1) == []  # tick 7 never seen
+    assert s.drops["event_no_evidence"] == 1 and s.current.input.stage == 1
+
+
+def test_a_door_reported_closed_from_afar_is_no_evidence_for_that_door(world):
+    s = started(world)
+    # robot 1 stands in s1 at (1, 1); d23 is 7 m away, in s2/s3
+    (ns,) = stages(s.on_event(_ev(1, 1, "failed", "s1", 1, door="d23"), 1.0, 1))
+    assert s.beliefs["d23"] == 500_000 and dict(ns.input.beliefs)["d23"] == 500_000
+    assert s.drops["event_door_far"] == 1
+    # in front of d12, the same report is evidence for d12
+    s.on_pose(pose(1, x=3.2, y=2.0, tick=2), 1.1, 1)
+    s.on_pose(pose(2, tick=2), 1.1, 2)
+    (ns,) = stages(s.on_event(_ev(1, 2, "failed", "s1", 2, door="d12"), 1.2, 1))
+    assert dict(ns.input.beliefs)["d12"] == 225_000
