@@ -114,6 +114,7 @@ class Agent:
             stage = StageInput.decode(msg.input)
             if (stage.epoch, stage.stage) != (msg.epoch, msg.stage) or stage.team != self.team:
                 raise DecodeError("stage header and input disagree")
+            _check_stage(stage, self.world)
         except (DecodeError, ValueError):
             self.drops.drop("stage")
             return False
@@ -412,6 +413,22 @@ def run_agent(cfg: AgentConfig, world: World, stop: threading.Event) -> int:
             agent.stop_robot()
             token.undeclare()
     return 0
+
+
+def _check_stage(stage: StageInput, world: World) -> None:
+    """A stage's members and bodies are world robots, each once; its game and energy are
+    ones the planners know (DecodeError otherwise)."""
+    from shared.core.game import GAMES
+    from shared.core.model import ENERGY_MODES
+
+    ids = {r.id for r in world.robots}
+    members = [m.robot for m in stage.members]
+    if not members or len(set(members)) != len(members) or not set(members) <= ids:
+        raise DecodeError("stage members are not distinct world robots")
+    if not {b.robot for b in stage.bodies} <= ids:
+        raise DecodeError("stage bodies are not world robots")
+    if stage.energy not in ENERGY_MODES or stage.game not in GAMES:
+        raise DecodeError(f"stage energy {stage.energy!r} / game {stage.game!r} unknown")
 
 
 def _newest_stage(agent: Agent, payloads: list[bytes]) -> None:

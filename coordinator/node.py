@@ -88,7 +88,7 @@ class Coordinator:
 
     def run(self) -> int:
         import zenoh
-        from zenoh.handlers import FifoChannel, RingChannel
+        from zenoh.handlers import FifoChannel
 
         t = self.team
         try:
@@ -100,11 +100,14 @@ class Coordinator:
                 self._end_pub = s.declare_publisher(keys.end(t), **pub_kw)
                 alive = s.liveliness().declare_subscriber(keys.all_alive(t), FifoChannel(1024),
                                                           history=True)
-                poses = s.declare_subscriber(keys.all_poses(t), RingChannel(4096))
+                # bounded inboxes: a flood drops the oldest samples, counted (drops)
+                poses = Inbox(4096, self.drops)
+                s.declare_subscriber(keys.all_poses(t), poses.sink("pose"))
                 # events decide the next stage: they wake the loop at once
-                events = Inbox()
+                events = Inbox(1024, self.drops)
                 s.declare_subscriber(keys.all_events(t), events.sink("event"))
-                statuses = s.declare_subscriber(keys.all_status(t), RingChannel(1024))
+                statuses = Inbox(1024, self.drops)
+                s.declare_subscriber(keys.all_status(t), statuses.sink("status"))
                 queries = s.declare_queryable(keys.state(t), FifoChannel(64))
                 token = s.liveliness().declare_token(keys.alive(t, SENDER))
                 self._session = s

@@ -65,6 +65,8 @@ MAX_TRIES = 2 * TRIES  # failures of one edge over the whole run after which it 
 # judges a door within 1.3 m of it; the rest is margin for the robot's own size)
 DOOR_EVIDENCE_M = 2.0
 POSE_HISTORY = 256  # poses kept per robot to check an event against the pose of its tick
+SEEN_MAX = 4096  # remembered events (duplicate detection); older stages' are forgotten first
+IGNORED_MAX = 256  # distinct outsiders' ids counted by name; the rest under "(others)"
 
 
 @dataclass(frozen=True, slots=True)
@@ -300,12 +302,12 @@ class CoordinatorState:
         seen = (ev.robot, ev.epoch, ev.stage, ev.event)
         if sid < cid:
             self.drops["event_duplicate" if seen in self._seen_events else "event_stale"] += 1
-            self._seen_events.add(seen)
+            self._remember(seen, cid)
             return []
         if sid > cid:
             self.drops["event_future"] += 1
             return []
-        self._seen_events.add(seen)
+        self._remember(seen, cid)
         if ev.tick >= 0 and not self._poses_reached(ev.tick):
             self._deferred = (ev.event, ev)  # formed once every member's pose reached ev.tick
             return []
@@ -428,10 +430,23 @@ class CoordinatorState:
             rid = None
         if rid is None or rid not in self.world_ids or str(rid) != str(ident):
             if count:
-                self.ignored_ids[str(ident)] += 1
+                name = str(ident)[:64]
+                if name not in self.ignored_ids and len(self.ignored_ids) >= IGNORED_MAX:
+                    name = "(others)"
+                self.ignored_ids[name] += 1
                 self.drops["agent_unknown_id"] += 1
             return None
         return rid
+
+    def _remember(self, seen: tuple, cid: tuple[int, int]) -> None:
+        """Remember an event for duplicate detection, within SEEN_MAX: when full, forget
+        those of stages more than 16 before the current one (then all but the current's)."""
+        self._seen_events.add(seen)
+        if len(self._seen_events) > SEEN_MAX:
+            for keep in ((cid[0], cid[1] - 16), cid):
+                self._seen_events = {x for x in self._seen_events if (x[1], x[2]) >= keep}
+                if len(self._seen_events) <= SEEN_MAX // 2:
+                    break
 
     def _in_stage(self, robot: int) -> bool:
         cur = self.current

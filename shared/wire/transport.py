@@ -20,7 +20,8 @@ from dataclasses import dataclass, field
 
 __all__ = ["ZenohArgs", "add_zenoh_args", "zenoh_args", "check_endpoint", "make_config", "open_session", "Inbox",
            "DEFAULT_LEASE_MS", "DEFAULT_ROUTER_PORT", "KEEP_ALIVE_DIVISOR", "file_enables_multicast",
-           "check_keyexpr", "check_config_file", "SessionError", "MAX_MESSAGE_BYTES"]
+           "check_keyexpr", "check_config_file", "SessionError", "MAX_MESSAGE_BYTES",
+           "INBOX_MAX"]
 
 DEFAULT_LEASE_MS = 2000
 DEFAULT_ROUTER_PORT = 7447
@@ -223,18 +224,35 @@ def open_session(z: ZenohArgs):
         raise _session_error()(f"cannot open the Zenoh session: {_zenoh_reason(e)}") from None
 
 
+INBOX_MAX = 4096  # samples an Inbox holds before it drops the oldest
+
+
 class Inbox:
     """Samples handed over by Zenoh callbacks, drained by one loop that sleeps until one
-    arrives. The callbacks only append; all logic runs in the loop."""
+    arrives. The callbacks only append; all logic runs in the loop.
 
-    def __init__(self) -> None:
+    Bounded: beyond `maxlen` samples the oldest is dropped and counted (`overflow`, by
+    tag; with `drops`, a DropCounter, also as `inbox_overflow:<tag>`), so a flood can
+    neither exhaust memory nor block Zenoh's threads."""
+
+    def __init__(self, maxlen: int = INBOX_MAX, drops=None) -> None:
         self._q: deque = deque()
+        self._max = maxlen
+        self._drops = drops
+        self._lock = threading.Lock()
+        self.overflow: dict[str, int] = {}
         self._bell = threading.Event()
 
     def sink(self, tag: str):
         """A callback that files each sample under `tag`."""
         def put(sample) -> None:
-            self._q.append((tag, sample))
+            with self._lock:
+                if len(self._q) >= self._max:
+                    old, _ = self._q.popleft()
+                    self.overflow[old] = self.overflow.get(old, 0) + 1
+                    if self._drops is not None:
+                        self._drops.drop(f"inbox_overflow:{old}")
+                self._q.append((tag, sample))
             self._bell.set()
         return put
 
@@ -246,5 +264,14 @@ class Inbox:
 
     def drain(self):
         """Everything waiting now, oldest first: (tag, sample) pairs."""
-        while self._q:
-            yield self._q.popleft()
+        while True:
+            with self._lock:
+                if not self._q:
+                    return
+                item = self._q.popleft()
+            yield item
+
+    def try_recv(self):
+        """The oldest waiting sample (without its tag), or None: a channel's interface."""
+        with self._lock:
+            return self._q.popleft()[1] if self._q else None

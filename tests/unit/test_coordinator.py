@@ -444,3 +444,17 @@ def test_a_door_reported_closed_from_afar_is_no_evidence_for_that_door(world):
     s.on_pose(pose(2, tick=2), 1.1, 2)
     (ns,) = stages(s.on_event(_ev(1, 2, "failed", "s1", 2, door="d12"), 1.2, 1))
     assert dict(ns.input.beliefs)["d12"] == 225_000
+
+
+def test_outsiders_ids_and_remembered_events_stay_bounded(world):
+    from coordinator.state import IGNORED_MAX, SEEN_MAX
+
+    s = started(world)
+    for k in range(IGNORED_MAX + 500):
+        s.on_join(f"x{k}", 1.0)
+    assert len(s.ignored_ids) == IGNORED_MAX + 1 and s.ignored_ids["(others)"] == 500
+    assert s.drops["agent_unknown_id"] == IGNORED_MAX + 500
+    for k in range(SEEN_MAX + 100):  # stale events of many old stages
+        s.on_event(_ev(1, 0, "done", "s1", -1) if k % 2 else
+                   Event("1", 1, 0, k + 1, "done", "s1", 0, 0), 1.0, 1)
+    assert len(s._seen_events) <= SEEN_MAX

@@ -52,3 +52,18 @@ def test_file_enables_multicast_reads_the_file_as_zenoh_does(tmp_path, text, on)
 def test_every_session_caps_the_message_size():
     conf = make_config(ZenohArgs())
     assert int(conf.get_json("transport/link/rx/max_message_size")) == MAX_MESSAGE_BYTES
+
+
+def test_an_inbox_is_bounded_drops_the_oldest_and_counts_it():
+    from shared.wire.messages import DropCounter
+    from shared.wire.transport import Inbox
+
+    drops = DropCounter()
+    box = Inbox(maxlen=3, drops=drops)
+    put_a, put_b = box.sink("a"), box.sink("b")
+    for i in range(5):
+        put_a(i)
+    put_b("x")
+    assert [x for _, x in box.drain()] == [3, 4, "x"]
+    assert box.overflow == {"a": 3} and drops.snapshot() == {"inbox_overflow:a": 3}
+    assert box.try_recv() is None
