@@ -8,10 +8,11 @@ stage. See docs/protocol.md.
 
 from __future__ import annotations
 
+import json
 import math
 import threading
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import msgpack
 import zenoh
@@ -19,6 +20,7 @@ import zenoh
 from agent.controller import Controller
 from agent.parking import park_spots
 from shared.wire import keys
+from shared.wire.auth import Keyring
 from shared.core.actions import WAIT, Action
 from shared.wire.messages import (Cmd, DecodeError, DropCounter, End, Event, Scan, Stage, Status,
                              decode, encode)
@@ -31,6 +33,8 @@ from shared.core.world import Point, World
 __all__ = ["AgentConfig", "Agent", "run_agent"]
 
 _SCAN, _STAGE, _END, _COORD = "scan", "stage", "end", "coordinator"
+_FROM = {_SCAN: "worldsim", _STAGE: "coordinator", _END: "coordinator"}  # who may send them
+_TO_WORLD, _TO_TEAM = ("worldsim",), ("coordinator", "observer")  # who reads ours
 
 
 @dataclass(frozen=True, slots=True)
@@ -44,6 +48,7 @@ class AgentConfig:
     stage_wait: float = 30.0
     stale_wait: float = 10.0  # wall seconds a stale stage is held still before acting again
     verbose: bool = True
+    keys: Keyring = field(default_factory=Keyring.none)  # shared.wire.auth
 
 
 @dataclass
@@ -98,6 +103,7 @@ class Agent:
         self._restart_op = False  # after a stale stage the next operator starts afresh
         self._lock = threading.Lock()
         self._snapshot: dict = {}
+        self.keys = cfg.keys
         self.pub_cmd = session.declare_publisher(keys.cmd(self.team, self.robot), express=True)
         self.pub_status = session.declare_publisher(keys.status(self.team, self.robot))
         self.pub_event = session.declare_publisher(keys.event(self.team, self.robot), express=True)
@@ -278,15 +284,16 @@ class Agent:
     def _send_cmd(self, tick: int, vel: float, omega: float) -> None:
         e, s = max(self.newest, (0, 0))
         self.last_tick = tick
-        self.pub_cmd.put(encode(Cmd(str(self.robot), self.robot, tick, vel, omega, e, s)))
+        self._put(self.pub_cmd, encode(Cmd(str(self.robot), self.robot, tick, vel, omega, e, s)),
+                  _TO_WORLD)
 
     def _event(self, kind: str, scan: Scan, reason: str = "", door: str = "") -> None:
         h = self.held
         h.reported = True
         target = "" if h.action.is_wait else self.model.ids[h.action.target]
-        self.pub_event.put(encode(Event(str(self.robot), self.robot, h.sid[0], h.sid[1], kind,
-                                        scan.vertex, qpos(scan.x), qpos(scan.y), reason, door,
-                                        scan.tick, target)))
+        self._put(self.pub_event, encode(Event(str(self.robot), self.robot, h.sid[0], h.sid[1],
+                                               kind, scan.vertex, qpos(scan.x), qpos(scan.y),
+                                               reason, door, scan.tick, target)), _TO_TEAM)
         if self.cfg.verbose:
             print(f"EVENT stage={h.sid[0]}.{h.sid[1]} robot={self.robot} {kind} "
                   f"vertex={scan.vertex} {reason}".rstrip(), flush=True)
@@ -297,7 +304,7 @@ class Agent:
                     self.vertex_id(), h.label, h.stage.digest() if h.stage else "", h.solution,
                     tuple(sorted(self.visited)), "ended" if self.ended else "run",
                     self.odo.distance, self.odo.energy, h.plan_ms)
-        self.pub_status.put(encode(st))
+        self._put(self.pub_status, encode(st), _TO_TEAM)
         with self._lock:
             self._snapshot = {"robot": self.robot, "epoch": st.epoch, "stage": st.stage,
                               "vertex": st.vertex, "action": st.action,
@@ -328,8 +335,12 @@ class Agent:
               + (f" (from {source})" if source != "coordinator" else ""), flush=True)
 
     def stop_robot(self) -> None:
-        self.pub_cmd.put(encode(Cmd(str(self.robot), self.robot, self.last_tick, 0.0, 0.0,
-                                    *max(self.newest, (0, 0)))))
+        self._put(self.pub_cmd, encode(Cmd(str(self.robot), self.robot, self.last_tick, 0.0, 0.0,
+                                           *max(self.newest, (0, 0)))), _TO_WORLD)
+
+    def _put(self, pub, payload: bytes, to: tuple[str, ...]) -> None:
+        """Publish, tagged for its readers (shared.wire.auth)."""
+        pub.put(payload, attachment=self.keys.tag(str(pub.key_expr), payload, to))
 
     def snapshot(self) -> bytes:
         with self._lock:
@@ -347,10 +358,17 @@ def run_agent(cfg: AgentConfig, world: World, stop: threading.Event) -> int:
         session.declare_subscriber(keys.end(team), inbox.sink(_END))
         session.liveliness().declare_subscriber(keys.alive(team, "coordinator"),
                                                 inbox.sink(_COORD), history=True)
-        session.declare_queryable(keys.agent_state(team, rid),
-                                  lambda q: q.reply(keys.agent_state(team, rid), agent.snapshot()))
+        state_key = keys.agent_state(team, rid)
+
+        def on_query(q) -> None:
+            body = agent.snapshot()
+            q.reply(state_key, body, attachment=cfg.keys.tag(state_key, body, _TO_TEAM))
+
+        session.declare_queryable(state_key, on_query)
         agent.publish_status()
-        token = session.liveliness().declare_token(keys.alive(team, "agent", rid))
+        bare = keys.alive(team, "agent", rid)
+        token = session.liveliness().declare_token(keys.alive(
+            team, "agent", rid, cfg.keys.token_proof(bare, ("coordinator", "worldsim"))))
         from shared.wire.runtime import announce_ready
         announce_ready("agent", robot=rid, team=team)
         waiting: Scan | None = None
@@ -370,6 +388,9 @@ def run_agent(cfg: AgentConfig, world: World, stop: threading.Event) -> int:
                 agent.check_stale(now)
                 stages: list[bytes] = []
                 for kind, sample in inbox.drain():
+                    if kind in _FROM and not cfg.keys.check(sample, _FROM[kind]):
+                        agent.drops.drop(f"auth:{kind}")  # not the team's, or not its role's
+                        continue
                     payload = sample.payload.to_bytes()
                     if kind == _STAGE:
                         stages.append(payload)  # only the newest of a burst is planned
@@ -412,6 +433,8 @@ def run_agent(cfg: AgentConfig, world: World, stop: threading.Event) -> int:
         finally:
             agent.stop_robot()
             token.undeclare()
+            print(f"DROPS agent-{rid} {json.dumps(agent.drops.snapshot(), sort_keys=True)}",
+                  flush=True)
     return 0
 
 

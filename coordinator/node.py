@@ -21,6 +21,7 @@ from typing import Callable
 
 import msgpack
 
+from shared.wire.auth import Keyring, Tokens, agent_role
 from shared.wire.stagelog import StageLog
 from coordinator.state import SENDER, CoordinatorState, NewStage, Report, RunEnd
 from shared.wire import keys
@@ -50,6 +51,7 @@ class CoordinatorConfig:
     game: str = "team"
     energy: str = "physical"
     planner: str = "game"
+    keys: Keyring = field(default_factory=Keyring.none)  # shared.wire.auth
 
 
 @dataclass
@@ -70,6 +72,12 @@ class Coordinator:
         self.out = out or (lambda s: print(s, flush=True))
         self.team = cfg.zenoh.team
         self.drops = DropCounter()
+        self.keys = cfg.keys
+        robots = [r.id for r in cfg.world.robots]
+        # who reads what (each gets its own tag: shared.wire.auth)
+        self._stage_readers = [agent_role(r) for r in robots] + ["observer"]
+        self._end_readers = self._stage_readers + ["worldsim"]
+        self._tokens = {"agent": Tokens(), "worldsim": Tokens()}
         self.run_info = _Run()
         self.log = StageLog(cfg.log)
         rp = self.log.replayed
@@ -123,6 +131,7 @@ class Coordinator:
                     token.undeclare()
         finally:
             self.log.close()
+            self.out(f"DROPS coordinator {json.dumps(self.snapshot()['drops'], sort_keys=True)}")
 
     def _loop(self, alive, poses, events, statuses, queries) -> int:
         st = self.state
@@ -134,17 +143,17 @@ class Coordinator:
                 self._emit(self._on_alive(smp, now))
             for smp in _drain(poses):
                 busy = True
-                msg = self._decode(smp, Pose, "pose")
+                msg = self._decode(smp, Pose, "pose", "worldsim")
                 if msg is not None:
                     self._emit(st.on_pose(msg, now, keys.parse_robot(str(smp.key_expr))))
             for _, smp in events.drain():
                 busy = True
-                msg = self._decode(smp, Event, "event")
+                msg = self._decode(smp, Event, "event", _agent_of(smp))
                 if msg is not None:
                     self._emit(st.on_event(msg, now, keys.parse_robot(str(smp.key_expr))))
             for smp in _drain(statuses):
                 busy = True
-                msg = self._decode(smp, Status, "status")
+                msg = self._decode(smp, Status, "status", _agent_of(smp))
                 if msg is not None:
                     self._emit(st.on_status(msg, now, keys.parse_robot(str(smp.key_expr))))
             if self._pending:
@@ -167,22 +176,51 @@ class Coordinator:
     def _on_alive(self, smp, now: float):
         import zenoh
 
-        parsed = keys.parse_alive(str(smp.key_expr))
+        key = str(smp.key_expr)
+        parsed = keys.parse_alive_proof(key)
         if parsed is None:
             return []
-        role, ident = parsed
+        role, ident, proof = parsed
         put = smp.kind == zenoh.SampleKind.PUT
-        if role == "worldsim":
-            if put:
-                self._query_world(now)
-            return self.state.on_worldsim(put, now)
-        if role == "agent" and ident is not None:
+        if role == "agent" and ident is not None and self._token_ok(key, ident, proof, put):
+            if not self._tokens["agent"].put(ident, key) if put else \
+                    not self._tokens["agent"].delete(ident, key):
+                return []  # a restarted agent's new token, or its old one going
             if put:
                 self._query_agent(ident, now)
             return self.state.on_join(ident, now) if put else self.state.on_leave(ident, now)
+        if role == "worldsim" and self._token_ok(key, None, proof, put, "worldsim"):
+            if not self._tokens["worldsim"].put("", key) if put else \
+                    not self._tokens["worldsim"].delete("", key):
+                return []
+            if put:
+                self._query_world(now)
+            return self.state.on_worldsim(put, now)
         return []
 
-    def _decode(self, smp, kind, what: str):
+    def _token_ok(self, key: str, ident, proof, put: bool, role: str | None = None) -> bool:
+        """An agent's token for an id the world does not have goes to the state (ignored
+        and counted there); any other token must carry its role's proof (counted once, on
+        its PUT, as alive_forged when it does not)."""
+        if role is None and not (ident.isdigit() and int(ident) in self.state.world_ids
+                                 and str(int(ident)) == ident):
+            return True
+        role = role or agent_role(ident)
+        bare = keys.alive(self.team, "agent", ident) if ident is not None else \
+            keys.alive(self.team, role)
+        if self.keys.check_token(bare, proof, role) and (proof is None) != self.keys.enabled:
+            return True
+        if put:
+            self.drops.drop("alive_forged")
+        return False
+
+    def _decode(self, smp, kind, what: str, sender: str | None = None):
+        # an agent id the world does not have has no keys: the state drops it as unknown
+        known = sender is not None and (sender in self.keys.rx or not sender.startswith("agent-"))
+        if self.keys.enabled and known and not self.keys.check(smp, sender) or \
+                self.keys.enabled and sender is None:
+            self.drops.drop(f"auth:{what}")
+            return None
         try:
             return decode(smp.payload.to_bytes(), kind)
         except DecodeError:
@@ -220,6 +258,9 @@ class Coordinator:
     def _on_world_reply(self, reply, now: float) -> None:
         ok = reply.ok
         if ok is None:
+            return
+        if not self.keys.check(ok, "worldsim"):  # a forged epoch could lock us out
+            self.drops.drop("auth:world_state")
             return
         try:
             d = msgpack.unpackb(ok.payload.to_bytes(), raw=False)
@@ -268,6 +309,9 @@ class Coordinator:
         if ok is None:
             self.drops.drop("agent_state_error")
             return
+        if not self.keys.check(ok, agent_role(r)):
+            self.drops.drop("auth:agent_state")
+            return
         try:
             d = msgpack.unpackb(ok.payload.to_bytes(), raw=False)
             visited = d["visited"]
@@ -294,7 +338,8 @@ class Coordinator:
                 msg = encode(Stage(sender=SENDER, epoch=si.epoch, stage=si.stage,
                                    reason=o.reason, input=si.encode(), tick=o.tick))
                 self.run_info.last_stage_msg = msg
-                self._stage_pub.put(msg)
+                self._stage_pub.put(msg, attachment=self.keys.tag(
+                    keys.stage(self.team), msg, self._stage_readers))
                 self.out(f"STAGE {si.epoch}.{si.stage} reason={o.reason} "
                          f"members={','.join(str(m.robot) for m in si.members)} "
                          f"visited={len(si.visited)}/{len(si.goal)} tick={o.tick} "
@@ -311,7 +356,8 @@ class Coordinator:
         self.log.append_end(e.epoch, e.stage, e.status, e.visited, e.unreachable)
         msg = encode(e)
         self.run_info.last_end_msg = msg
-        self._end_pub.put(msg)
+        self._end_pub.put(msg, attachment=self.keys.tag(keys.end(self.team), msg,
+                                                        self._end_readers))
         self._write_summary(e.status)
         extra = f" unreachable={','.join(e.unreachable)}" if e.unreachable else ""
         self.out(f"END status={e.status} stages={self.state.stages_sent} "
@@ -366,6 +412,12 @@ class Coordinator:
             os.replace(tmp, p)
         except OSError as e:
             print(f"coordinator: cannot write summary {p}: {e}", file=sys.stderr, flush=True)
+
+
+def _agent_of(smp) -> str | None:
+    """The role that may send on a sample's agent key (agent/<id>/...), if any."""
+    r = keys.parse_robot(str(smp.key_expr))
+    return None if r is None else agent_role(r)
 
 
 def _this_run(records: list[dict]) -> list[dict]:

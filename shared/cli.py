@@ -31,6 +31,7 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "report": ("shared.commands.report", "make the reports of a run from its recording"),
     "router": ("shared.commands.router", "run a Zenoh router (no zenohd needed)"),
     "worldgen": ("shared.commands.worldgen", "generate a random office world file"),
+    "keys": ("shared.commands.keys", "write the key files of one run of a team (one per role)"),
 }
 
 

@@ -22,6 +22,7 @@ Every Zenoh entity uses a channel; the loop drains them, no logic runs in callba
 from __future__ import annotations
 
 import contextlib
+import json
 import threading
 import time
 from dataclasses import dataclass, field
@@ -31,6 +32,7 @@ import zenoh
 from zenoh.handlers import FifoChannel, RingChannel
 
 from shared.wire import keys
+from shared.wire.auth import Keyring, Tokens, agent_role
 from shared.wire.messages import Cmd, Control, DecodeError, DoorState, End, decode, encode
 from shared.wire.runtime import announce_ready
 from shared.wire.transport import ZenohArgs, open_session
@@ -53,6 +55,7 @@ class SimConfig:
     idle_rtf: float = 1.0  # lockstep with no live agent: pace at this factor (0 = unpaced)
     duration: float = 0.0  # simulated seconds, 0 = run until stopped
     extra_state: dict = field(default_factory=dict)
+    keys: Keyring = field(default_factory=Keyring.none)  # shared.wire.auth
 
 
 class _Process:
@@ -64,6 +67,8 @@ class _Process:
         self.live: set[int] = set()
         self.paused = False
         self.late: dict[int, int] = {}
+        self.keys = cfg.keys
+        self._agent_tokens = Tokens()
         bp = dict(encoding="application/msgpack", congestion_control=zenoh.CongestionControl.BLOCK)
         self.pose_pub = {r: session.declare_publisher(keys.pose(self.team, r), **bp)
                          for r in self.engine.robot_ids}
@@ -77,7 +82,9 @@ class _Process:
         self.alive_sub = session.liveliness().declare_subscriber(
             keys.all_alive(self.team), FifoChannel(256), history=True)
         self.queries = session.declare_queryable(keys.world_state(self.team), FifoChannel(64))
-        self.token = session.liveliness().declare_token(keys.alive(self.team, SENDER))
+        bare = keys.alive(self.team, SENDER)
+        self.token = session.liveliness().declare_token(
+            keys.alive(self.team, SENDER, None, self.keys.token_proof(bare, ["coordinator"])))
 
     def close(self) -> None:
         for ent in (self.token, self.queries, self.alive_sub, self.ends, self.controls, self.cmds,
@@ -91,26 +98,32 @@ class _Process:
         """Take every pending liveliness change, control, cmd and query."""
         eng = self.engine
         while (s := self.alive_sub.try_recv()) is not None:
-            who = keys.parse_alive(str(s.key_expr))
+            who = keys.parse_alive_proof(str(s.key_expr))
             if who is None or who[0] != "agent" or who[1] is None or not who[1].isdigit():
                 continue
             rid = int(who[1])
             if rid not in eng.robots:
                 continue
+            if not self._token_ok(who[1], who[2], s.kind == zenoh.SampleKind.PUT):
+                continue
             if s.kind == zenoh.SampleKind.PUT:
-                if rid not in self.live:
+                if self._agent_tokens.put(who[1], str(s.key_expr)) and rid not in self.live:
                     self.live.add(rid)
                     # a joining agent gets the doors and its robot's current tick at once
                     for d in eng.world.doors:
                         self.publish_door(d.id)
                     self.publish_robot(rid)
-            else:
+            elif self._agent_tokens.delete(who[1], str(s.key_expr)):
                 self.live.discard(rid)
         while (s := self.controls.try_recv()) is not None:
             self.on_control(s)
         while (s := self.ends.try_recv()) is not None:
             self.on_end(s)
         while (s := self.cmds.try_recv()) is not None:
+            r = keys.parse_robot(str(s.key_expr))
+            if r is None or not self.keys.check(s, agent_role(r)):
+                eng.drops.drop("cmd:auth")
+                continue
             try:
                 cmd = decode(s.payload.to_bytes(), Cmd)
             except DecodeError:
@@ -121,12 +134,27 @@ class _Process:
                 eng.drops.drop(why)
         while (q := self.queries.try_recv()) is not None:
             with q:
-                q.reply(keys.world_state(self.team), msgpack.packb(self.state(), use_bin_type=True),
-                        encoding="application/msgpack")
+                k = keys.world_state(self.team)
+                body = msgpack.packb(self.state(), use_bin_type=True)
+                q.reply(k, body, encoding="application/msgpack",
+                        attachment=self.keys.tag(k, body, ["coordinator", "observer"]))
+
+    def _token_ok(self, ident: str, proof: str | None, put: bool) -> bool:
+        """An agent's token carries its proof for us (counted on its PUT when not)."""
+        bare = keys.alive(self.team, "agent", ident)
+        if self.keys.check_token(bare, proof, agent_role(ident)) and \
+                (proof is None) != self.keys.enabled:
+            return True
+        if put:
+            self.engine.drops.drop("alive:forged")
+        return False
 
     def on_end(self, s: zenoh.Sample) -> None:
         """Latch the run's end: every later scan carries it, so an agent that missed the
         End (frozen, late) learns it from its next scan."""
+        if not self.keys.check(s, "coordinator"):
+            self.engine.drops.drop("end:auth")
+            return
         try:
             end = decode(s.payload.to_bytes(), End)
             if end.sender != "coordinator":
@@ -137,6 +165,9 @@ class _Process:
         self.engine.ended, self.engine.ended_at = end.status, (end.epoch, end.stage)
 
     def on_control(self, s: zenoh.Sample) -> None:
+        if not self.keys.check(s, "operator"):  # control verbs only from an operator
+            self.engine.drops.drop("control:auth")
+            return
         try:
             c = decode(s.payload.to_bytes(), Control)
         except DecodeError:
@@ -165,13 +196,17 @@ class _Process:
     # ---- outputs ----------------------------------------------------------------
 
     def publish_door(self, door_id: str) -> None:
-        msg = DoorState(sender=SENDER, door=door_id, open=self.engine.physics.door_open(door_id),
-                        t=self.engine.t)
-        self.door_pub[door_id].put(encode(msg))
+        msg = encode(DoorState(sender=SENDER, door=door_id,
+                               open=self.engine.physics.door_open(door_id), t=self.engine.t))
+        self.door_pub[door_id].put(msg, attachment=self.keys.tag(
+            keys.door(self.team, door_id), msg, ("coordinator", "observer")))
 
     def publish_robot(self, rid: int) -> None:
-        self.pose_pub[rid].put(encode(self.engine.pose_msg(rid)))
-        self.scan_pub[rid].put(encode(self.engine.scan_msg(rid)))
+        pose, scan = encode(self.engine.pose_msg(rid)), encode(self.engine.scan_msg(rid))
+        self.pose_pub[rid].put(pose, attachment=self.keys.tag(
+            keys.pose(self.team, rid), pose, ("coordinator", "observer")))
+        self.scan_pub[rid].put(scan, attachment=self.keys.tag(
+            keys.scan(self.team, rid), scan, (agent_role(rid),)))
 
     def publish_tick(self) -> None:
         for rid in self.engine.robot_ids:
@@ -242,4 +277,6 @@ def run_sim(world: World, cfg: SimConfig, stop: threading.Event) -> int:
             proc.run(stop)
         finally:
             proc.close()
+            print(f"DROPS worldsim {json.dumps(proc.engine.drops.snapshot(), sort_keys=True)}",
+                  flush=True)
     return 0

@@ -33,6 +33,9 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError("--max-speed must be positive")
     z = zenoh_args(args)  # raises UsageError
     stop = stop_event()
+    from shared.wire.auth import agent_role, keyring_for
+
     cfg = AgentConfig(robot=args.robot, zenoh=z, max_speed=args.max_speed,
-                      progress_timeout=args.progress_timeout, verbose=not args.quiet)
+                      progress_timeout=args.progress_timeout, verbose=not args.quiet,
+                      keys=keyring_for(z.key_file, z.team, agent_role(args.robot)))
     return run_agent(cfg, world, stop)

@@ -59,9 +59,12 @@ def run(args: argparse.Namespace) -> int:
             raise UsageError(f"{flag} must be >= 0, not {v:g}")
     log = args.log if args.log is not None else default_log(z.team)
     summary = args.summary if args.summary is not None else default_summary(log)
+    from shared.wire.auth import keyring_for
+
     cfg = CoordinatorConfig(world=world, zenoh=z, log=log, summary=summary, robots=args.robots,
                             settle=args.settle, query_timeout=args.query_timeout,
-                            game=args.game, energy=args.energy, planner=args.planner)
+                            game=args.game, energy=args.energy, planner=args.planner,
+                            keys=keyring_for(z.key_file, z.team, "coordinator"))
     stop = stop_event()
     from shared.wire.stagelog import LogError
 

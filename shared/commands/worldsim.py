@@ -86,6 +86,10 @@ def run(args: argparse.Namespace) -> int:
                        physics_hz=args.physics_hz, tick_hz=args.tick_hz,
                        cmd_timeout=args.cmd_timeout, sensor_range=args.sensor_range,
                        noise=args.noise, lockstep=lockstep)
-    cfg = SimConfig(engine=eng, zenoh=zenoh_args(args), rtf=args.rtf or 0.0,
-                    grace_ms=args.grace_ms, idle_rtf=args.idle_rtf, duration=args.duration)
+    from shared.wire.auth import keyring_for
+
+    z = zenoh_args(args)
+    cfg = SimConfig(engine=eng, zenoh=z, rtf=args.rtf or 0.0,
+                    grace_ms=args.grace_ms, idle_rtf=args.idle_rtf, duration=args.duration,
+                    keys=keyring_for(z.key_file, z.team, "worldsim"))
     return run_sim(world, cfg, stop)

@@ -22,6 +22,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from shared.wire import keys
+from shared.wire.auth import Keyring, TeamKeys, agent_role, write_key_files
 from shared.wire.messages import DecodeError, Status, decode
 from shared.wire.recording import Header, Recorder, Writer
 from shared.wire.supervise import Supervisor, free_ports, python_cmd
@@ -84,17 +85,20 @@ def run_team(cfg: TeamRun) -> int:
     cfg.run_dir.mkdir(parents=True, exist_ok=True)
     print(f"run folder: {cfg.run_dir}", flush=True)
     ep = [f"tcp/127.0.0.1:{p}" for p in free_ports(3 + len(cfg.robots))]
+    # a fresh team secret and run id for every run: each child gets its own role's keys
+    kdir = _key_files(cfg)
     progress = _Progress(list(cfg.robots), quiet=cfg.quiet)
     t0 = time.monotonic()
     with _interrupts() as held, \
             Supervisor(log_dir=cfg.run_dir / "logs", on_line=progress.line) as sup:
         held["sup"] = sup
-        co = _start_sim(sup, cfg, ep)
-        with _observer(cfg, ep):
+        co = _start_sim(sup, cfg, ep, kdir)
+        with _observer(cfg, ep, Keyring.load(kdir / "observer.key")):
             for i, rid in enumerate(cfg.robots):
                 sup.start(f"agent-{rid}", python_cmd(
                     "agent", "--id", str(rid), "--world", cfg.world_arg, "--listen", ep[3 + i],
-                    "--connect", ep[0], "--connect", ep[1], "--team", cfg.team))
+                    "--connect", ep[0], "--connect", ep[1], "--team", cfg.team,
+                    "--key-file", str(kdir / f"{agent_role(rid)}.key")))
             for rid in cfg.robots:
                 sup.get(f"agent-{rid}").wait_ready(30)
             _supervise(sup, co, cfg, t0 + cfg.timeout)
@@ -103,23 +107,35 @@ def run_team(cfg: TeamRun) -> int:
     return _finish(cfg, time.monotonic() - t0, codes)
 
 
-def _start_sim(sup: Supervisor, cfg: TeamRun, ep: list[str]):
+def _key_files(cfg: TeamRun) -> Path:
+    """The run's key files, one per role (0600, in a 0700 folder of the run folder)."""
+    kdir = cfg.run_dir / "keys"
+    kdir.mkdir(mode=0o700, exist_ok=True)
+    kdir.chmod(0o700)
+    write_key_files(TeamKeys.fresh(cfg.team, [r.id for r in cfg.world.robots]), kdir)
+    return kdir
+
+
+def _start_sim(sup: Supervisor, cfg: TeamRun, ep: list[str], kdir: Path):
     n, team = str(len(cfg.robots)), ["--team", cfg.team]
     timing = ["--rtf", str(cfg.rtf)] if cfg.rtf is not None else ["--lockstep"]
     sup.start("worldsim", python_cmd("worldsim", "--world", cfg.world_arg, "--seed",
                                      str(cfg.seed), "--robots", n, *timing,
-                                     "--listen", ep[0], *team)).wait_ready(30)
+                                     "--listen", ep[0], *team,
+                                     "--key-file", str(kdir / "worldsim.key"))).wait_ready(30)
     co = sup.start("coordinator", python_cmd(
         "coordinator", "--world", cfg.world_arg, "--robots", n, "--listen", ep[1],
         "--connect", ep[0], "--log", str(cfg.run_dir / "stages.log"),
-        "--summary", str(cfg.run_dir / "summary.json"), *team))
+        "--summary", str(cfg.run_dir / "summary.json"), *team,
+        "--key-file", str(kdir / "coordinator.key")))
     co.wait_ready(30)
     return co
 
 
 @contextmanager
-def _observer(cfg: TeamRun, ep: list[str]):
-    """The launcher's own session: statuses.jsonl and, unless turned off, run.rec."""
+def _observer(cfg: TeamRun, ep: list[str], ring: Keyring):
+    """The launcher's own session: statuses.jsonl (authenticated statuses only) and,
+    unless turned off, run.rec (every sample, as it came)."""
     with open_session(ZenohArgs(team=cfg.team, listen=(ep[2],), connect=(ep[0], ep[1]))) as obs, \
             open(cfg.run_dir / "statuses.jsonl", "w", encoding="utf-8") as out, \
             ExitStack() as stack:
@@ -133,6 +149,9 @@ def _observer(cfg: TeamRun, ep: list[str]):
         lock = threading.Lock()
 
         def on_status(sample) -> None:
+            r = keys.parse_robot(str(sample.key_expr))
+            if r is None or not ring.check(sample, agent_role(r)):
+                return
             try:
                 st = decode(sample.payload.to_bytes(), Status)
             except DecodeError:

@@ -10,7 +10,7 @@ Tree (team names and ids are `[a-z0-9_-]`):
     nashteam/<team>/world/robot/<id>/cmd         agent -> worldsim     tick, v, omega
     nashteam/<team>/world/door/<door>            worldsim -> all       open | closed
     nashteam/<team>/world/control/<verb>         operator -> worldsim  door open/close, pause
-    nashteam/<team>/alive/<role>[/<id>]          liveliness tokens
+    nashteam/<team>/alive/<role>[/<id>][/<proof>] liveliness tokens (proof: shared.wire.auth)
     nashteam/<team>/end                          coordinator -> all    the run's end and summary
     queryables: nashteam/<team>/state, nashteam/<team>/agent/<id>/state,
                 nashteam/<team>/world/state
@@ -25,6 +25,7 @@ __all__ = [
     "agent_state", "state", "world_state", "pose", "scan", "cmd", "door", "control",
     "alive", "all_status", "all_events", "all_poses", "all_scans", "all_cmds", "all_doors",
     "all_control", "all_alive", "all_agent_states", "parse_robot", "parse_door", "parse_alive",
+    "parse_alive_proof",
 ]
 
 ROOT = "nashteam"
@@ -95,9 +96,11 @@ def control(team: str, verb: str) -> str:
     return f"{team_root(team)}/world/control/{check_id(verb, 'verb')}"
 
 
-def alive(team: str, role: str, ident: int | str | None = None) -> str:
+def alive(team: str, role: str, ident: int | str | None = None, proof: str | None = None) -> str:
+    """A liveliness token's key; `proof` (a keyring's token proof) is its last chunk."""
     base = f"{team_root(team)}/alive/{check_id(role, 'role')}"
-    return base if ident is None else f"{base}/{check_id(ident, 'id')}"
+    key = base if ident is None else f"{base}/{check_id(ident, 'id')}"
+    return key if proof is None else f"{key}/{check_id(proof, 'proof')}"
 
 
 def all_status(team: str) -> str:
@@ -157,9 +160,23 @@ def parse_door(key: str) -> str | None:
     return None
 
 
+_WITH_ID = ("agent",)  # roles whose tokens name an id before the proof
+
+
 def parse_alive(key: str) -> tuple[str, str | None] | None:
-    """(role, id) of a liveliness key nashteam/<team>/alive/<role>[/<id>]."""
+    """(role, id) of a liveliness key nashteam/<team>/alive/<role>[/<id>][/<proof>]."""
+    got = parse_alive_proof(key)
+    return None if got is None else got[:2]
+
+
+def parse_alive_proof(key: str) -> tuple[str, str | None, str | None] | None:
+    """(role, id, proof) of a liveliness key; the key without its proof is
+    `alive(team, role, id)`. Agents' tokens name an id, the others' do not."""
     parts = str(key).split("/")
-    if len(parts) >= 4 and parts[2] == "alive":
-        return parts[3], parts[4] if len(parts) > 4 else None
-    return None
+    if len(parts) < 4 or parts[2] != "alive":
+        return None
+    role, rest = parts[3], parts[4:]
+    ident = rest.pop(0) if role in _WITH_ID and rest else None
+    if role not in _WITH_ID and role not in ("coordinator", "worldsim") and rest:
+        ident = rest.pop(0)  # an unknown role: keep the old reading (role, id)
+    return role, ident, rest[0] if rest else None

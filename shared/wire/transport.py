@@ -42,6 +42,7 @@ class ZenohArgs:
     config_file: str | None = None
     lease_ms: int = DEFAULT_LEASE_MS
     extra: dict = field(default_factory=dict)
+    key_file: str | None = None  # this role's keys (shared.wire.auth); None: unauthenticated
 
 
 def add_zenoh_args(p: argparse.ArgumentParser) -> None:
@@ -60,6 +61,9 @@ def add_zenoh_args(p: argparse.ArgumentParser) -> None:
                    help=f"transport lease in ms announced to the others: how fast they declare "
                         f"this process gone when it hangs or its link dies "
                         f"(default {DEFAULT_LEASE_MS})")
+    g.add_argument("--key-file", default=None, metavar="FILE",
+                   help="this role's key file (nashteam keys; nashteam run makes its own): "
+                        "every message is then authenticated; without it nothing is")
 
 
 def zenoh_args(ns: argparse.Namespace) -> ZenohArgs:
@@ -78,11 +82,14 @@ def zenoh_args(ns: argparse.Namespace) -> ZenohArgs:
         raise UsageError(f"--lease-ms {ns.lease_ms}: give a positive number of milliseconds")
     if ns.zenoh_config:
         check_config_file(ns.zenoh_config)
+    key_file = getattr(ns, "key_file", None)
+    if key_file is not None and not os.path.isfile(key_file):
+        raise UsageError(f"--key-file {key_file}: no such file")
     return ZenohArgs(team=ns.team, mode=ns.mode or ("peer" if not ns.zenoh_config else ""),
                      connect=tuple(ns.connect), listen=tuple(ns.listen),
                      config_file=ns.zenoh_config,
                      lease_ms=ns.lease_ms if ns.lease_ms is not None else
-                     (DEFAULT_LEASE_MS if not ns.zenoh_config else 0))
+                     (DEFAULT_LEASE_MS if not ns.zenoh_config else 0), key_file=key_file)
 
 
 _IP_PROTOCOLS = ("tcp", "udp", "tls", "quic", "ws")

@@ -29,7 +29,10 @@ signal.SIGSTOP / SIGCONT)`, `team.wait_line(role, id, pred)` for any process's s
 (`ACT`/`EVENT` lines of agents), `team.wait_for(pred, timeout, what)` for any condition,
 `team.coordinator_state()` / `team.agent_state(i)` / `team.world_state()` (the state
 queryables, decoded), `team.put(key, payload)` to publish anything (bad input) from the
-observer session, `team.door(door_id, open)` to open or close a door at run time.
+observer session, signed as the role that owns the key (the harness holds the run's team
+keys, like `nashteam run`; `sign=False` for an outsider's sample), `team.door(door_id,
+open)` to open or close a door at run time. Every process gets its role's key file
+(`auth=False`: none, unauthenticated as before shared.wire.auth).
 Each `with Team(...)` reaps every process it started, also when the test fails
 (stopped processes are continued first, then SIGINT -> SIGTERM -> SIGKILL).
 """
@@ -49,6 +52,7 @@ from typing import Callable
 import msgpack
 
 from shared.wire import keys
+from shared.wire.auth import TeamKeys, agent_role, owner_of, write_key_files
 from shared.wire.messages import Control, encode
 from shared.wire.supervise import Child, Supervisor, free_ports, python_cmd
 from shared.wire.transport import ZenohArgs, open_session
@@ -143,7 +147,7 @@ class Team:
     def __init__(self, tmp: Path, world: str = "paper-office", robots: int | None = None, *,
                  lease_ms: int | None = None, seed: int = 0, team: str | None = None,
                  worldsim_args: tuple[str, ...] = (), coordinator_args: tuple[str, ...] = (),
-                 agent_args: tuple[str, ...] = ("--quiet",)):
+                 agent_args: tuple[str, ...] = ("--quiet",), auth: bool = True):
         self.tmp = Path(tmp)
         self.world_name = world
         self.world = load_world(world)
@@ -154,6 +158,10 @@ class Team:
         self.seed = seed
         self.worldsim_args, self.coordinator_args = tuple(worldsim_args), tuple(coordinator_args)
         self.agent_args = tuple(agent_args)
+        self.keys = TeamKeys.fresh(self.team, ids) if auth else None
+        self.key_dir = self.tmp / "keys"
+        if self.keys is not None:
+            write_key_files(self.keys, self.key_dir)
         self.log_path = self.tmp / "stages.log"
         self.summary_path = self.tmp / "summary.json"
         ports = free_ports(3 + len(self.robot_ids))
@@ -224,6 +232,9 @@ class Team:
 
     def _cmd(self, p: _Proc) -> list[str]:
         common = ["--team", self.team, "--listen", self._ep(p.port)]
+        if self.keys is not None:
+            role = agent_role(p.ident) if p.role == "agent" else p.role
+            common += ["--key-file", str(self.key_dir / f"{role}.key")]
         if self.lease_ms is not None:
             common += ["--lease-ms", str(self.lease_ms)]
         ws = self._ep(self._procs[("worldsim", None)].port)
@@ -389,8 +400,18 @@ class Team:
     def world_robot(self, ident: int) -> dict:
         return next(r for r in self.world_state()["robots"] if r["id"] == ident)
 
-    def put(self, key: str, payload: bytes) -> None:
-        self.session.put(key, payload)
+    def put(self, key: str, payload: bytes, sign: bool = True, as_role: str | None = None) -> None:
+        """Publish on `key`; signed (for every reader) as `as_role`, else as the role that
+        owns the key, unless `sign` is False or the team runs without keys."""
+        self.session.put(key, payload, attachment=self.attachment(key, payload, as_role)
+                         if sign else None)
+
+    def attachment(self, key: str, payload: bytes, as_role: str | None = None) -> bytes | None:
+        """The attachment a member of role `as_role` (default: the key's owner) would send."""
+        role = as_role or owner_of(key)
+        if self.keys is None or role not in self.keys.roles:
+            return None
+        return self.keys.keyring(role).tag(key, payload, self.keys.roles)
 
     def door(self, door: str, open: bool) -> None:
         """Open or close a door at run time (worldsim's control key)."""
