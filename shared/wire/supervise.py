@@ -71,6 +71,7 @@ class Child:
     _q: "queue.Queue[str | None]" = field(default_factory=queue.Queue)
     _cond: threading.Condition = field(default_factory=threading.Condition)
     on_line: Callable[[str, str], None] | None = None
+    pump: threading.Thread | None = None
 
     def _pump(self) -> None:
         assert self.proc.stdout is not None
@@ -161,7 +162,8 @@ class Supervisor:
                                 bufsize=1, env={**self.env, **bind, **(env or {})}, cwd=self.cwd,
                                 start_new_session=True)
         child = Child(name, cmd, proc, log=log, on_line=self.on_line)
-        threading.Thread(target=child._pump, name=f"pump-{name}", daemon=True).start()
+        child.pump = threading.Thread(target=child._pump, name=f"pump-{name}", daemon=True)
+        child.pump.start()
         self.children.append(child)
         return child
 
@@ -182,6 +184,8 @@ class Supervisor:
         codes: dict[str, int] = {}
         for c in reversed(self.children):
             codes[c.name] = c.stop(grace)
+            if c.pump is not None:  # its last lines (a DROPS line, say) reach the log first
+                c.pump.join(timeout=2.0)
             if c.log is not None:
                 c.log.close()
         return codes
