@@ -8,9 +8,12 @@ published the moment its replica has planned the stage, so arrival is an upper b
 "holds its new action"). Next to it, in the same run, the plain Zenoh put-to-callback
 latency between two processes. With `--router`, every measurement is repeated with
 every process a client of one `nashteam router` (the several-machine deployment) and
-printed next to its peer-to-peer row.
+printed next to its peer-to-peer row. With `--auth`, every stage row is measured twice:
+without keys and with every process authenticating (shared.wire.auth: the default of
+`nashteam run`), so the rows show what the protection costs; the cost of one tag and one
+check is printed too.
 
-    python benchmarks/stage_latency.py [--agents 3 10] [--stages 200] [--router]
+    python benchmarks/stage_latency.py [--agents 3 10] [--stages 200] [--router] [--auth]
 """
 
 from __future__ import annotations
@@ -23,6 +26,7 @@ import threading
 import time
 
 from shared.wire import keys
+from shared.wire.auth import Keyring, TeamKeys, agent_role, write_key_files
 from shared.wire.messages import DecodeError, Event, Pose, Stage, Status, decode, encode
 from shared.core.quant import qpos
 from shared.wire.supervise import Supervisor, free_ports, python_cmd
@@ -86,7 +90,7 @@ def plain_latency(n: int = 1000, router: str | None = None) -> list[float]:
 
 
 def stage_latency(world_name: str, n_agents: int, stages: int,
-                  router: str | None = None) -> tuple[list[float], list[float]]:
+                  router: str | None = None, auth: bool = False) -> tuple[list[float], list[float]]:
     """(event -> every agent's status of the new stage, event -> the stage itself), in ms;
     every process a client of `router` when given, else peers."""
     world = load_world(world_name)
@@ -95,9 +99,13 @@ def stage_latency(world_name: str, n_agents: int, stages: int,
     ep = [f"tcp/127.0.0.1:{p}" for p in ports]
     lat: list[float] = []
     co_lat: list[float] = []
+    tk, kflag = _bench_keys(world, auth)
+    ws_ring = tk.keyring("worldsim") if tk else Keyring.none()
     with Supervisor() as sup:
         with open_session(_zenoh(router, ep[0])) as s:
-            token = s.liveliness().declare_token(keys.alive("default", "worldsim"))
+            bare = keys.alive("default", "worldsim")
+            token = s.liveliness().declare_token(keys.alive(
+                "default", "worldsim", None, ws_ring.token_proof(bare, ["coordinator"])))
             got: dict[tuple[int, int], set[int]] = {}
             cond = threading.Condition()
             current: list[tuple[int, int]] = [(0, 0)]
@@ -133,17 +141,20 @@ def stage_latency(world_name: str, n_agents: int, stages: int,
             def poses(tick: int) -> None:
                 for r in robots:
                     st = starts[r]
-                    pubs[r].put(encode(Pose("worldsim", r, tick * 0.05, tick, st.position.x,
-                                            st.position.y, 0.0, st.sector)))
+                    msg = encode(Pose("worldsim", r, tick * 0.05, tick, st.position.x,
+                                      st.position.y, 0.0, st.sector))
+                    pubs[r].put(msg, attachment=ws_ring.tag(keys.pose("default", r), msg,
+                                                            ["coordinator"]))
 
             co = sup.start("coordinator", python_cmd(
                 "coordinator", "--world", world_name, "--robots", str(n_agents),
-                *_flags(router, ep[1], ep[0]), "--log", f"/tmp/stage-bench-{ports[1]}.log"))
+                *_flags(router, ep[1], ep[0]), "--log", f"/tmp/stage-bench-{ports[1]}.log",
+                *kflag("coordinator")))
             co.wait_ready(30)
             for i, r in enumerate(robots):
                 sup.start(f"agent-{r}", python_cmd("agent", "--id", str(r), "--world", world_name,
                                                     *_flags(router, ep[2 + i], ep[0], ep[1]),
-                                                    "--quiet"))
+                                                    "--quiet", *kflag(agent_role(r))))
             for r in robots:
                 sup.get(f"agent-{r}").wait_ready(30)
             tick = 0
@@ -159,8 +170,11 @@ def stage_latency(world_name: str, n_agents: int, stages: int,
                 r = robots[k % len(robots)]
                 st = starts[r]
                 t0 = time.perf_counter()
-                evs[r].put(encode(Event(str(r), r, sid[0], sid[1], "done", st.sector,
-                                        qpos(st.position.x), qpos(st.position.y))))
+                msg = encode(Event(str(r), r, sid[0], sid[1], "done", st.sector,
+                                   qpos(st.position.x), qpos(st.position.y)))
+                ring = tk.keyring(agent_role(r)) if tk else Keyring.none()
+                evs[r].put(msg, attachment=ring.tag(keys.event("default", r), msg,
+                                                    ["coordinator"]))
                 with cond:
                     ok = cond.wait_for(lambda: current[0] > sid and
                                        got.get(current[0], set()) >= set(robots), timeout=5)
@@ -169,6 +183,35 @@ def stage_latency(world_name: str, n_agents: int, stages: int,
                     co_lat.append((stage_seen[current[0]] - t0) * 1000.0)
             token.undeclare()
     return lat, co_lat
+
+
+def _bench_keys(world, auth: bool):
+    """(team keys, role -> --key-file flags) for an authenticated run, else (None, no flags)."""
+    if not auth:
+        return None, lambda role: []
+    import tempfile
+    from pathlib import Path
+
+    tk = TeamKeys.fresh("default", [r.id for r in world.robots])
+    d = Path(tempfile.mkdtemp(prefix="stage-bench-keys-"))
+    write_key_files(tk, d)
+    return tk, lambda role: ["--key-file", str(d / f"{role}.key")]
+
+
+def tag_cost(n: int = 20000) -> tuple[float, float]:
+    """(µs to tag a stage-sized sample for 11 readers, µs to check one tag)."""
+    tk = TeamKeys.fresh("default", range(1, 11))
+    co, ag = tk.keyring("coordinator"), tk.keyring("agent-1")
+    payload, key = bytes(600), "nashteam/default/stage"
+    readers = [agent_role(r) for r in range(1, 11)] + ["observer"]
+    t0 = time.perf_counter()
+    for _ in range(n):
+        att = co.tag(key, payload, readers)
+    t1 = time.perf_counter()
+    for _ in range(n):
+        ag.check_raw(key, payload, att, "coordinator")
+    t2 = time.perf_counter()
+    return (t1 - t0) / n * 1e6, (t2 - t1) / n * 1e6
 
 
 def _generated(robots: int) -> str:
@@ -209,7 +252,13 @@ def main() -> None:
     ap.add_argument("--stages", type=int, default=200)
     ap.add_argument("--router", action="store_true",
                     help="also measure every path with all processes clients of a nashteam router")
+    ap.add_argument("--auth", action="store_true",
+                    help="also measure every stage path with every process authenticating")
     a = ap.parse_args()
+    if a.auth:
+        tag_us, check_us = tag_cost()
+        print(f"auth: tagging a 600-byte stage for 11 readers {tag_us:.1f} µs, "
+              f"checking one tag {check_us:.1f} µs", flush=True)
     with Supervisor() as routers:
         router = _start_router(routers) if a.router else None
         modes = [("peer to peer", None)] + ([("clients via router", router)] if router else [])
@@ -222,11 +271,13 @@ def main() -> None:
             world = "paper-office" if n <= 3 else _generated(n)
             label = "paper-office" if n <= 3 else "generated office, ~100 vertices"
             for how, r in modes:
-                lat, co_lat = stage_latency(world, n, a.stages, router=r)
-                print(_row(f"done event -> coordinator's stage received ({label}, {how})", n,
-                           co_lat))
-                print(_row(f"done event -> all agents hold the new action ({label}, {how})", n,
-                           lat, "p50 < 2, p99 < 10 (10 agents)"), flush=True)
+                for auth in ((False, True) if a.auth else (False,)):
+                    lat, co_lat = stage_latency(world, n, a.stages, router=r, auth=auth)
+                    how_ = how + (", authenticated" if auth else "")
+                    print(_row(f"done event -> coordinator's stage received ({label}, {how_})",
+                               n, co_lat))
+                    print(_row(f"done event -> all agents hold the new action ({label}, {how_})",
+                               n, lat, "p50 < 2, p99 < 10 (10 agents)"), flush=True)
 
 
 if __name__ == "__main__":

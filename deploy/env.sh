@@ -17,6 +17,10 @@
 #   ZENOH_CONFIG_DIR a folder from deploy/make-secure.py: each role takes its own
 #                    <role>.json5 (credentials, router endpoint, TLS); ROUTER_EP still overrides
 #                    the endpoint, and router.sh uses its router.json5
+# Authentication of every message, in every mode (docs/deployment.md, "Keys"):
+#   KEY_DIR          a folder from `nashteam keys --out DIR`: each role takes its own
+#                    <role>.key (agent-<id>.key, coordinator.key, worldsim.key); unset, the
+#                    processes run unauthenticated (and say so)
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
 NASHTEAM="${NASHTEAM:-$here/../.venv/bin/nashteam}"
 TEAM="${TEAM:-default}"
@@ -33,6 +37,7 @@ ROUTER_PORT="${ROUTER_PORT:-7447}"
 ROUTER_EP="${ROUTER_EP:-}"
 ZENOH_CONFIG_DIR="${ZENOH_CONFIG_DIR:-}"
 LEASE_MS="${LEASE_MS:-}"
+KEY_DIR="${KEY_DIR:-}"
 
 # peer_mode: true when neither a router nor a config folder is given (loopback peers)
 peer_mode() { [ -z "$ROUTER_EP" ] && [ -z "$ZENOH_CONFIG_DIR" ]; }
@@ -48,5 +53,10 @@ zenoh_flags() {
   fi
   if [ -n "$ROUTER_EP" ]; then ZFLAGS+=(--mode client --connect "$ROUTER_EP"); fi
   if [ -n "$LEASE_MS" ]; then ZFLAGS+=(--lease-ms "$LEASE_MS"); fi
+  if [ -n "$KEY_DIR" ]; then
+    [ -f "$KEY_DIR/$1.key" ] || {
+      echo "$0: no $KEY_DIR/$1.key (make the team's keys with nashteam keys --out $KEY_DIR)" >&2; exit 2; }
+    ZFLAGS+=(--key-file "$KEY_DIR/$1.key")
+  fi
   return 0
 }
