@@ -148,3 +148,109 @@ def test_tls_router_needs_the_ca_and_credentials(tmp_path):
             open_session(ZenohArgs(team=TEAM, mode="client", connect=(ep,), extra={
                 "transport/link/tls/root_ca_certificate": str(certs / "ca.pem")}))
         assert sup.stop_all() == {"router": 0}
+
+
+def _settled_sid(session, timeout: float = 20.0, quiet: float = 0.6) -> tuple[int, int]:
+    """The coordinator's stage once it stayed the same for `quiet` s (world paused)."""
+    import msgpack
+    import time
+
+    last, since, deadline = None, time.monotonic(), time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        got = [msgpack.unpackb(r.ok.payload.to_bytes(), raw=False)
+               for r in session.get(f"nashteam/{TEAM}/state", timeout=2.0) if r.ok is not None]
+        sid = (got[0]["epoch"], got[0]["stage"]) if got and got[0]["stage"] else None
+        if sid != last:
+            last, since = sid, time.monotonic()
+        elif sid is not None and time.monotonic() - since >= quiet:
+            return sid
+        time.sleep(0.1)
+    raise AssertionError("the stage did not settle while the world was paused")
+
+
+@pytest.mark.timeout(300)
+def test_secure_team_with_keys_drops_a_robots_forgeries_of_its_own(tmp_path):
+    """The secure router plus KEY_DIR: agent 1's own credentials and its own key fake its
+    events (sectors it is not in) and, without the key, events the router lets through;
+    stages and ends under its credentials never pass the router. The team completes with
+    the visited set the poses show; the coordinator counted exactly what was sent."""
+    from shared.core.stage import StageInput
+    from shared.wire.auth import Keyring
+    from shared.wire.messages import Control, End, Event, Pose, Stage, decode, encode
+
+    port, = free_ports(1)
+    ep = f"tcp/127.0.0.1:{port}"
+    conf = make_secure(tmp_path / "secure", ep)
+    kdir = tmp_path / "keys"
+    nashteam = str(Path(sys.executable).parent / "nashteam")
+    subprocess.run([nashteam, "keys", "--out", str(kdir), "--team", TEAM], check=True,
+                   capture_output=True, timeout=60)
+    ring = {r: Keyring.load(kdir / f"{r}.key") for r in ("observer", "operator", "agent-1")}
+    env = {"NASHTEAM": nashteam, "TEAM": TEAM, "ZENOH_CONFIG_DIR": str(conf), "KEY_DIR": str(kdir)}
+    seen: list[tuple[str, bytes, bytes | None]] = []
+    lock = threading.Lock()
+
+    def on_sample(s) -> None:
+        with lock:
+            seen.append((str(s.key_expr), s.payload.to_bytes(),
+                         s.attachment.to_bytes() if s.attachment is not None else None))
+
+    def real(kind: str, sender: str) -> list[bytes]:
+        with lock:
+            return [p for k, p, a in seen if k.endswith("/" + kind) and a is not None
+                    and ring["observer"].check_raw(k, p, a, sender)]
+
+    with Supervisor(env=env, cwd=tmp_path, log_dir=tmp_path / "logs") as sup:
+        sup.start("router", [str(DEPLOY / "router.sh")]).wait_ready(60)
+        with open_session(as_role(conf, "observer")) as mon:
+            mon.declare_subscriber(f"nashteam/{TEAM}/**", on_sample)
+            sup.start("worldsim", [str(DEPLOY / "worldsim.sh"), "--robots", "3"]).wait_ready(60)
+            co = sup.start("coordinator", [str(DEPLOY / "coordinator.sh"), "--robots", "3",
+                                           "--log", str(tmp_path / "stages.log"),
+                                           "--summary", str(tmp_path / "summary.json")])
+            co.wait_ready(60)
+            for i in (1, 2, 3):
+                sup.start(f"agent-{i}", [str(DEPLOY / "agent.sh"), str(i), "--quiet"])
+            co.wait_line(lambda s: s.startswith("STAGE"), 60)
+            with open_session(as_role(conf, "operator")) as op, \
+                    open_session(as_role(conf, "agent-1")) as evil:
+                def control(verb: str) -> None:
+                    k, p = f"nashteam/{TEAM}/world/control/{verb}", encode(Control("operator", verb))
+                    op.put(k, p, attachment=ring["operator"].tag(k, p, ("worldsim",)))
+
+                control("pause")
+                sid = _settled_sid(mon)
+                si = next(StageInput.decode(m.input) for m in map(lambda p: decode(p, Stage),
+                          reversed(real("stage", "coordinator"))) if (m.epoch, m.stage) == sid)
+                here = next(m.vertex for m in si.members if m.robot == 1)
+                claims = [g for g in si.goal if g != here][:5]
+                ek = f"nashteam/{TEAM}/agent/1/event"
+                own = [encode(Event("1", 1, sid[0], sid[1], "done", v, 0, 0)) for v in claims]
+                bare = [encode(Event("1", 1, sid[0], sid[1], "vertex", v, 0, 0)) for v in claims[:3]]
+                for p in own:
+                    evil.put(ek, p, attachment=ring["agent-1"].tag(ek, p, ("coordinator",)))
+                for p in bare:
+                    evil.put(ek, p)
+                stage = encode(Stage("coordinator", sid[0] + 50, 1, "start", si.encode()))
+                end = encode(End("coordinator", sid[0], sid[1], "complete", si.goal, ()))
+                evil.put(f"nashteam/{TEAM}/stage", stage)
+                evil.put(f"nashteam/{TEAM}/end", end)
+                import time
+                time.sleep(0.5)
+                control("resume")
+            co.wait_line(lambda s: s.startswith("END"), 150)
+            assert co.proc.wait(timeout=30) == 0
+            with lock:
+                payloads = {p for _, p, _ in seen}
+            true_visited = {decode(p, Pose).vertex for p in real("pose", "worldsim")}
+        codes = sup.stop_all()
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    drops = summary["drops"]
+    print(f"\nsecure + keys: own {len(own)}, unsigned {len(bare)}; coordinator drops {drops}")
+    assert all(c == 0 for c in codes.values()), codes
+    assert all(p in payloads for p in own + bare)  # the router let agent 1's own key through
+    assert stage not in payloads and end not in payloads  # ... and never its stage or end
+    assert summary["status"] == "complete"
+    assert set(summary["visited"]) == true_visited & set(summary["goal"]) == set(summary["goal"])
+    assert drops.get("event_vertex_mismatch", 0) == len(own)
+    assert drops.get("auth:event", 0) == len(bare)
