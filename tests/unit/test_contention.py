@@ -162,10 +162,11 @@ def test_the_coordinator_marks_where_a_robot_came_from_only_when_nothing_else_ch
     assert [m.came_from for m in nxt.members] == ["", "s2"]
     # robot 2 slips back into s2 while robot 1 sees d12 closed: the belief changes, so the
     # stage brings something new and nothing is banned
-    s.on_pose(pose(1, tick=3), 0.0, 1)
+    # (robot 1 stands in front of d12: the poses' evidence for that door)
+    s.on_pose(pose(1, x=3.2, y=2.0, tick=3), 0.0, 1)
     s.on_pose(pose(2, vertex="s2", x=7.3, y=2.0, tick=3), 0.0, 2)
     ev = Event(sender="1", robot=1, epoch=1, stage=nxt.stage, event="failed", vertex="s1",
-               x_um=qpos(1.0), y_um=qpos(1.0), reason="door closed", door="d12", tick=3,
+               x_um=qpos(3.2), y_um=qpos(2.0), reason="door closed", door="d12", tick=3,
                target="d12")
     out = stages(s.on_event(ev, 0.0, 1))[0].input
     assert out.beliefs != nxt.beliefs and all(m.came_from == "" for m in out.members)
@@ -259,16 +260,16 @@ def test_a_closed_door_seen_with_a_robot_in_it_is_a_robot_not_a_closed_door(worl
         s.on_pose(pose(r), 0.0, r)
     cur = s.current.input
     s.on_pose(pose(2, vertex="d12", x=4.1, y=2.0, tick=2), 0.0, 2)  # robot 2 in the door
-    s.on_pose(pose(1, tick=2), 0.0, 1)
+    s.on_pose(pose(1, x=3.2, y=2.0, tick=2), 0.0, 1)  # robot 1 in front of it
     ev = Event(sender="1", robot=1, epoch=1, stage=cur.stage, event="failed", vertex="s1",
-               x_um=qpos(1.0), y_um=qpos(1.0), reason="door closed", door="d12", tick=2,
+               x_um=qpos(3.2), y_um=qpos(2.0), reason="door closed", door="d12", tick=2,
                target="d12")
     nxt = stages(s.on_event(ev, 0.0, 1))[0].input
     assert dict(nxt.beliefs)["d12"] == dict(cur.beliefs)["d12"]
     assert nxt.blocked == (("s1", "d12", 1),)
     # with the door empty the same report lowers the belief
     s.on_pose(pose(2, vertex="s2", x=6.0, y=1.0, tick=3), 0.0, 2)
-    s.on_pose(pose(1, tick=3), 0.0, 1)
+    s.on_pose(pose(1, x=3.2, y=2.0, tick=3), 0.0, 1)
     ev = dataclasses.replace(ev, stage=nxt.stage, tick=3)
     nxt2 = stages(s.on_event(ev, 0.0, 1))[0].input
     assert dict(nxt2.beliefs)["d12"] < dict(nxt.beliefs)["d12"]
