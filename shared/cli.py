@@ -31,6 +31,7 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "report": ("shared.commands.report", "make the reports of a run from its recording"),
     "router": ("shared.commands.router", "run a Zenoh router (no zenohd needed)"),
     "worldgen": ("shared.commands.worldgen", "generate a random office world file"),
+    "keys": ("shared.commands.keys", "write the key files of one run of a team (one per role)"),
 }
 
 
@@ -52,6 +53,9 @@ def build_parser(only: str | None = None) -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    from shared.wire.runtime import bind_to_parent
+
+    bind_to_parent()  # a supervised child never outlives its supervisor
     try:
         return _main(sys.argv[1:] if argv is None else argv)
     except KeyboardInterrupt:  # interrupted while still starting up

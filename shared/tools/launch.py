@@ -15,6 +15,7 @@ At the end the operator table is printed in the paper's notation with the summar
 from __future__ import annotations
 
 import json
+import signal
 import sys
 import threading
 import time
@@ -24,6 +25,7 @@ from pathlib import Path
 from typing import Callable
 
 from shared.wire import keys
+from shared.wire.auth import Keyring, TeamKeys, agent_role, write_key_files
 from shared.wire.messages import DecodeError, Status, decode
 from shared.wire.recording import Header, Recorder, Writer
 from shared.wire.supervise import Supervisor, free_ports, python_cmd
@@ -50,6 +52,36 @@ class TeamRun:
     report: bool = True
 
 
+class Interrupted(KeyboardInterrupt):
+    """`nashteam run` got SIGINT, SIGTERM or SIGHUP: stop the children, then exit 130."""
+
+
+@contextmanager
+def _interrupts():
+    """The first SIGINT/SIGTERM/SIGHUP raises Interrupted (the supervisor then stops every
+    child by its ladder); any further one SIGKILLs every child's group at once, so the
+    children are gone however impatient the user or the system is. (SIGKILL of the
+    launcher itself is the children's parent watch's job: shared.wire.runtime.)"""
+    holder: dict[str, Supervisor] = {}
+    count = [0]
+
+    def on_signal(signum, frame):
+        count[0] += 1
+        if count[0] == 1:
+            raise Interrupted(signal.Signals(signum).name)
+        sup = holder.get("sup")
+        if sup is not None:
+            sup.kill_all()
+
+    sigs = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+    old = {s: signal.signal(s, on_signal) for s in sigs}
+    try:
+        yield holder
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
+
+
 def run_team(cfg: TeamRun, on_line: Callable[[str, str], None] | None = None) -> int:
     """Start, supervise and stop the team; write the run folder. Exit 0 complete, 3
     unreachable, 1 otherwise. `on_line(child, line)` also sees every child's stdout line
@@ -57,6 +89,8 @@ def run_team(cfg: TeamRun, on_line: Callable[[str, str], None] | None = None) ->
     cfg.run_dir.mkdir(parents=True, exist_ok=True)
     print(f"run folder: {cfg.run_dir}", flush=True)
     ep = [f"tcp/127.0.0.1:{p}" for p in free_ports(3 + len(cfg.robots))]
+    # a fresh team secret and run id for every run: each child gets its own role's keys
+    kdir = _key_files(cfg)
     progress = _Progress(list(cfg.robots), quiet=cfg.quiet)
     t0 = time.monotonic()
     def line(name: str, text: str) -> None:
@@ -64,13 +98,16 @@ def run_team(cfg: TeamRun, on_line: Callable[[str, str], None] | None = None) ->
         if on_line is not None:
             on_line(name, text)
 
-    with Supervisor(log_dir=cfg.run_dir / "logs", on_line=line) as sup:
-        co = _start_sim(sup, cfg, ep)
-        with _observer(cfg, ep):
+    with _interrupts() as held, \
+            Supervisor(log_dir=cfg.run_dir / "logs", on_line=line) as sup:
+        held["sup"] = sup
+        co = _start_sim(sup, cfg, ep, kdir)
+        with _observer(cfg, ep, Keyring.load(kdir / "observer.key")):
             for i, rid in enumerate(cfg.robots):
                 sup.start(f"agent-{rid}", python_cmd(
                     "agent", "--id", str(rid), "--world", cfg.world_arg, "--listen", ep[3 + i],
-                    "--connect", ep[0], "--connect", ep[1], "--team", cfg.team))
+                    "--connect", ep[0], "--connect", ep[1], "--team", cfg.team,
+                    "--key-file", str(kdir / f"{agent_role(rid)}.key")))
             for rid in cfg.robots:
                 sup.get(f"agent-{rid}").wait_ready(30)
             _supervise(sup, co, cfg, t0 + cfg.timeout)
@@ -79,23 +116,35 @@ def run_team(cfg: TeamRun, on_line: Callable[[str, str], None] | None = None) ->
     return _finish(cfg, time.monotonic() - t0, codes)
 
 
-def _start_sim(sup: Supervisor, cfg: TeamRun, ep: list[str]):
+def _key_files(cfg: TeamRun) -> Path:
+    """The run's key files, one per role (0600, in a 0700 folder of the run folder)."""
+    kdir = cfg.run_dir / "keys"
+    kdir.mkdir(mode=0o700, exist_ok=True)
+    kdir.chmod(0o700)
+    write_key_files(TeamKeys.fresh(cfg.team, [r.id for r in cfg.world.robots]), kdir)
+    return kdir
+
+
+def _start_sim(sup: Supervisor, cfg: TeamRun, ep: list[str], kdir: Path):
     n, team = str(len(cfg.robots)), ["--team", cfg.team]
     timing = ["--rtf", str(cfg.rtf)] if cfg.rtf is not None else ["--lockstep"]
     sup.start("worldsim", python_cmd("worldsim", "--world", cfg.world_arg, "--seed",
                                      str(cfg.seed), "--robots", n, *timing,
-                                     "--listen", ep[0], *team)).wait_ready(30)
+                                     "--listen", ep[0], *team,
+                                     "--key-file", str(kdir / "worldsim.key"))).wait_ready(30)
     co = sup.start("coordinator", python_cmd(
         "coordinator", "--world", cfg.world_arg, "--robots", n, "--listen", ep[1],
         "--connect", ep[0], "--log", str(cfg.run_dir / "stages.log"),
-        "--summary", str(cfg.run_dir / "summary.json"), *team))
+        "--summary", str(cfg.run_dir / "summary.json"), *team,
+        "--key-file", str(kdir / "coordinator.key")))
     co.wait_ready(30)
     return co
 
 
 @contextmanager
-def _observer(cfg: TeamRun, ep: list[str]):
-    """The launcher's own session: statuses.jsonl and, unless turned off, run.mcap."""
+def _observer(cfg: TeamRun, ep: list[str], ring: Keyring):
+    """The launcher's own session: statuses.jsonl (authenticated statuses only) and,
+    unless turned off, run.mcap (every sample, as it came)."""
     with open_session(ZenohArgs(team=cfg.team, listen=(ep[2],), connect=(ep[0], ep[1]))) as obs, \
             open(cfg.run_dir / "statuses.jsonl", "w", encoding="utf-8") as out, \
             ExitStack() as stack:
@@ -104,6 +153,9 @@ def _observer(cfg: TeamRun, ep: list[str]):
         lock = threading.Lock()
 
         def on_status(sample) -> None:
+            r = keys.parse_robot(str(sample.key_expr))
+            if r is None or not ring.check(sample, agent_role(r)):
+                return
             try:
                 st = decode(sample.payload.to_bytes(), Status)
             except DecodeError:
@@ -150,10 +202,11 @@ def _supervise(sup: Supervisor, co, cfg: TeamRun, deadline: float) -> None:
 
 def _finish(cfg: TeamRun, wall: float, codes: dict[str, int]) -> int:
     run_dir, robots = cfg.run_dir, list(cfg.robots)
-    summary = _read_json(run_dir / "summary.json")
+    odo = odometry(run_dir / "statuses.jsonl")
+    summary = _final_odometry(run_dir / "summary.json", odo)
     seqs = sequences(run_dir / "statuses.jsonl", robots)
     print(operator_table(seqs, robots))
-    print(_summary_text(summary, wall, codes, odometry(run_dir / "statuses.jsonl")))
+    print(_summary_text(summary, wall, codes, odo))
     (run_dir / "operators.json").write_text(json.dumps({str(r): seqs[r] for r in robots}, indent=1))
     if cfg.report:
         from shared.tools.report import load_run_dir, write_reports
@@ -210,6 +263,25 @@ def _summary_text(s: dict, wall: float, codes: dict[str, int], odo: dict[int, di
     if bad:
         lines.append("exit codes: " + ", ".join(f"{k}={v}" for k, v in bad.items()))
     return "\n".join(lines)
+
+
+def _final_odometry(path: Path, odo: dict[int, dict]) -> dict:
+    """summary.json with each robot's distance and energy from its last status.
+
+    The coordinator writes the summary when it ends the run, before the agents' final
+    statuses (sent as they stop) arrive; the launcher prints those, so it puts them into
+    the summary too: printed and written figures are the same."""
+    summary = _read_json(path)
+    robots = summary.get("robots")
+    if not isinstance(robots, dict) or not odo:
+        return summary
+    for r, d in odo.items():
+        robots.setdefault(str(r), {}).update(distance=d.get("distance", 0.0),
+                                             energy=d.get("energy", 0.0))
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(json.dumps(summary, indent=2, sort_keys=True) + "\n", encoding="utf-8")
+    tmp.replace(path)
+    return summary
 
 
 def _read_json(p: Path) -> dict:
