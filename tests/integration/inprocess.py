@@ -34,6 +34,7 @@ __all__ = ["TeamRun", "run_team"]
 class _Pub:
     def __init__(self, key: str, outbox: list):
         self.key, self.outbox = key, outbox
+        self.key_expr = key  # what the agent tags its puts with (shared.wire.auth)
 
     def put(self, payload: bytes, **_kw) -> None:
         self.outbox.append((self.key, bytes(payload)))
