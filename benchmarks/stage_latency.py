@@ -13,11 +13,20 @@ Zenoh put-to-callback latency between two processes. With `--router`, every meas
 is repeated with every process a client of one `nashteam router` (the several-machine
 deployment) and printed next to its peer-to-peer row.
 
+With `--auth`, every stage row is measured twice: without keys and with every
+process authenticating (shared.wire.auth, the default of `nashteam run`): the coordinator
+and the agents get their role's `--key-file`, this process tags its poses and token as
+worldsim and each done event as its robot, and checks every status and stage it counts
+with the observer's keys. The cost of one tag and one check is printed too. After every
+stage row's stages (keyed or not) an outsider's samples go out, an unsigned done event
+and the newest stage again unsigned, and an `auth check` line under the table says what
+became of them: whether a stage followed the event, and every process's auth drops.
+
 Every row gives its samples and its timeouts: a stage whose statuses did not all arrive
 within 5 s counts as a timeout and is not in the percentiles (which are over the samples
 only); `distinct plans` counts the different joint actions the agents reported.
 
-    python benchmarks/stage_latency.py [--agents 3 10] [--stages 200] [--router]
+    python benchmarks/stage_latency.py [--agents 3 10] [--stages 200] [--router] [--auth]
 """
 
 from __future__ import annotations
@@ -27,11 +36,16 @@ import random
 import statistics
 import subprocess
 import sys
+import tempfile
 import threading
 import time
 from dataclasses import dataclass, field
+from pathlib import Path
+
+import msgpack
 
 from shared.wire import keys
+from shared.wire.auth import Keyring, TeamKeys, agent_role, write_key_files
 from shared.wire.messages import DecodeError, Event, Pose, Stage, Status, decode, encode
 from shared.core.quant import qpos
 from shared.wire.supervise import Supervisor, free_ports, python_cmd
@@ -106,112 +120,252 @@ class StageRun:
     timeouts: int = 0  # stages whose statuses did not all arrive within 5 s
     co_timeouts: int = 0  # of those, stages that never arrived at all
     plans: set = field(default_factory=set)  # distinct joint actions reported
+    keyed: bool = False  # every process authenticating (--auth)
+    # statuses and stages of the measured stages that the observer's keys did not
+    # authenticate as their agent's or the coordinator's (never counted as arrived)
+    unauthentic: int = 0
+    unsigned_event: str = "-"  # an unsigned done event after the run: "accepted" or "dropped"
+    co_drops: dict = field(default_factory=dict)  # the coordinator's drop counters, at the end
+    agent_drops: dict = field(default_factory=dict)  # robot -> its drop counters (None: no reply)
 
 
-def stage_latency(world_name: str, n_agents: int, stages: int,
-                  router: str | None = None, seed: int = 1) -> StageRun:
+class _Listener:
+    """What this process hears: every agent's status and the coordinator's stages, each
+    checked with the observer's keys (which accept everything when there are none)."""
+
+    def __init__(self, ring: Keyring) -> None:
+        self.ring = ring
+        self.cond = threading.Condition()
+        self.got: dict[tuple[int, int], set[int]] = {}
+        self.acts: dict[tuple[int, int], dict[int, str]] = {}
+        self.seen: dict[tuple[int, int], float] = {}  # stage -> when it arrived
+        self.current = (0, 0)
+        self.last_stage = b""  # the newest stage's payload, as sent
+        self.unauthentic = 0
+
+    def on_status(self, sample) -> None:
+        try:
+            st = decode(sample.payload.to_bytes(), Status)
+        except DecodeError:
+            return
+        with self.cond:
+            if not self.ring.check(sample, agent_role(st.robot)):
+                self.unauthentic += 1
+                return
+            self.got.setdefault((st.epoch, st.stage), set()).add(st.robot)
+            self.acts.setdefault((st.epoch, st.stage), {})[st.robot] = st.action
+            self.cond.notify_all()
+
+    def on_stage(self, sample) -> None:
+        now = time.perf_counter()
+        payload = sample.payload.to_bytes()
+        try:
+            m = decode(payload, Stage)
+        except DecodeError:
+            return
+        with self.cond:
+            if not self.ring.check(sample, "coordinator"):
+                self.unauthentic += 1
+                return
+            self.seen.setdefault((m.epoch, m.stage), now)
+            if (m.epoch, m.stage) > self.current:
+                self.current, self.last_stage = (m.epoch, m.stage), payload
+            self.cond.notify_all()
+
+    def wait_all(self, robots: list[int], after: tuple[int, int] | None, timeout: float) -> bool:
+        """Until every robot's status of the current stage (one after `after`) has arrived."""
+        with self.cond:
+            return self.cond.wait_for(lambda: (after is None or self.current > after) and
+                                      self.got.get(self.current, set()) >= set(robots), timeout)
+
+    def plans(self, robots: list[int]) -> set:
+        with self.cond:
+            return {tuple(sorted(a.items())) for a in self.acts.values() if set(a) >= set(robots)}
+
+
+class _Finisher:
+    """This process as worldsim (poses) and as every robot's finisher (done events), each
+    sample tagged with its role's keys when the run has them."""
+
+    def __init__(self, s, world, robots: list[int], tk: TeamKeys | None, seed: int) -> None:
+        self.world, self.robots, self.rng = world, robots, random.Random(seed)
+        self.rings = {role: tk.keyring(role) if tk else Keyring.none()
+                      for role in ["worldsim", *map(agent_role, robots)]}
+        self.pubs = {r: s.declare_publisher(keys.pose("default", r)) for r in robots}
+        self.evs = {r: s.declare_publisher(keys.event("default", r), express=True)
+                    for r in robots}
+        self.starts = {r.id: r for r in world.robots}
+        self.pos = {r: (self.starts[r].position.x, self.starts[r].position.y) for r in robots}
+        self.tick = 0
+
+    def move(self) -> None:
+        """Every robot to a new point of its start sector, 0.4 m from its walls."""
+        for r in self.robots:
+            sec = self.world.sector(self.starts[r].sector)
+            self.pos[r] = (round(self.rng.uniform(sec.xmin + 0.4, sec.xmax - 0.4), 3),
+                           round(self.rng.uniform(sec.ymin + 0.4, sec.ymax - 0.4), 3))
+
+    def poses(self) -> None:
+        self.tick += 1
+        for r in self.robots:
+            msg = encode(Pose("worldsim", r, self.tick * 0.05, self.tick, self.pos[r][0],
+                              self.pos[r][1], 0.0, self.starts[r].sector))
+            self.pubs[r].put(msg, attachment=self.rings["worldsim"].tag(
+                keys.pose("default", r), msg, _POSE_READERS))
+
+    def done(self, r: int, sid: tuple[int, int], signed: bool = True) -> None:
+        """Robot r's done event for stage `sid`, from where it stands now."""
+        msg = encode(Event(str(r), r, sid[0], sid[1], "done", self.starts[r].sector,
+                           qpos(self.pos[r][0]), qpos(self.pos[r][1])))
+        ring = self.rings[agent_role(r)] if signed else Keyring.none()
+        self.evs[r].put(msg, attachment=ring.tag(keys.event("default", r), msg, ["coordinator"]))
+
+
+_POSE_READERS = ("coordinator", "observer")  # as worldsim tags them
+
+
+def _start_team(sup: Supervisor, world_name: str, robots: list[int], router: str | None,
+                ep: list[str], log: str, kflag) -> None:
+    """The coordinator and one agent per robot, each with its role's --key-file if any."""
+    sup.start("coordinator", python_cmd(
+        "coordinator", "--world", world_name, "--robots", str(len(robots)),
+        *_flags(router, ep[1], ep[0]), "--log", log, *kflag("coordinator"))).wait_ready(30)
+    for i, r in enumerate(robots):
+        sup.start(f"agent-{r}", python_cmd("agent", "--id", str(r), "--world", world_name,
+                                            *_flags(router, ep[2 + i], ep[0], ep[1]),
+                                            "--quiet", *kflag(agent_role(r))))
+    for r in robots:
+        sup.get(f"agent-{r}").wait_ready(30)
+
+
+def _measure(heard: _Listener, fin: _Finisher, stages: int, out: StageRun) -> None:
+    """`stages` times: move every robot, publish the poses and one robot's done event,
+    wait for the new stage and every agent's status of it."""
+    robots = fin.robots
+    deadline = time.monotonic() + 30
+    while heard.current == (0, 0) and time.monotonic() < deadline:
+        fin.poses()
+        time.sleep(0.05)
+    for k in range(stages):
+        heard.wait_all(robots, None, 5)
+        sid = heard.current
+        fin.move()
+        fin.poses()
+        t0 = time.perf_counter()
+        fin.done(robots[k % len(robots)], sid)
+        if heard.wait_all(robots, sid, 5):
+            out.lat.append((time.perf_counter() - t0) * 1000.0)
+        else:
+            out.timeouts += 1
+        with heard.cond:
+            if heard.current > sid:
+                out.co_lat.append((heard.seen[heard.current] - t0) * 1000.0)
+            else:
+                out.co_timeouts += 1
+    out.plans = heard.plans(robots)
+    out.unauthentic = heard.unauthentic
+
+
+def _forge(s, heard: _Listener, fin: _Finisher, out: StageRun) -> None:
+    """After the measured stages, what an outsider without keys gets: an unsigned done
+    event (does a stage follow?), then the newest stage again, unsigned (every agent
+    with keys counts it as auth:stage); then every process's drop counters."""
+    robots = fin.robots
+    heard.wait_all(robots, None, 5)
+    sid = heard.current
+    fin.move()
+    fin.poses()
+    fin.done(robots[0], sid, signed=False)
+    out.unsigned_event = "accepted" if heard.wait_all(robots, sid, 3) else "dropped"
+    s.put(keys.stage("default"), heard.last_stage)
+    time.sleep(0.5)
+    for ok in _replies(s, keys.state("default")):
+        out.co_drops = msgpack.unpackb(ok.payload.to_bytes(), raw=False).get("drops", {})
+    for r in robots:
+        out.agent_drops[r] = None
+        for ok in _replies(s, keys.agent_state("default", r)):
+            ok_auth = heard.ring.check(ok, agent_role(r))
+            d = msgpack.unpackb(ok.payload.to_bytes(), raw=False)
+            out.agent_drops[r] = d.get("drops", {}) if ok_auth else {"unauthentic reply": 1}
+
+
+def _replies(s, key: str, timeout: float = 3.0):
+    """The successful replies to a get on `key`."""
+    from zenoh.handlers import FifoChannel
+
+    for rep in s.get(key, FifoChannel(16), timeout=timeout):
+        if getattr(rep, "ok", None) is not None:
+            yield rep.ok
+
+
+def stage_latency(world_name: str, n_agents: int, stages: int, router: str | None = None,
+                  seed: int = 1, auth: bool = False) -> StageRun:
     """Event -> every agent's status of the new stage, and event -> the stage itself;
-    every process a client of `router` when given, else peers."""
+    every process a client of `router` when given, else peers; with `auth`, every
+    process (this one as worldsim, the finishers and the observer) authenticating."""
     world = load_world(world_name)
     robots = [r.id for r in world.robots[:n_agents]]
     ports = free_ports(2 + n_agents)
     ep = [f"tcp/127.0.0.1:{p}" for p in ports]
-    out = StageRun()
-    rng = random.Random(seed)
-    with Supervisor() as sup:
+    out = StageRun(keyed=auth)
+    with tempfile.TemporaryDirectory(prefix="stage-bench-keys-") as kd, Supervisor() as sup:
+        tk, kflag = _bench_keys(world, auth, Path(kd))
         with open_session(_zenoh(router, ep[0])) as s:
-            token = s.liveliness().declare_token(keys.alive("default", "worldsim"))
-            got: dict[tuple[int, int], set[int]] = {}
-            acts: dict[tuple[int, int], dict[int, str]] = {}
-            cond = threading.Condition()
-            current: list[tuple[int, int]] = [(0, 0)]
-
-            def on_status(sample):
-                try:
-                    st = decode(sample.payload.to_bytes(), Status)
-                except DecodeError:
-                    return
-                with cond:
-                    got.setdefault((st.epoch, st.stage), set()).add(st.robot)
-                    acts.setdefault((st.epoch, st.stage), {})[st.robot] = st.action
-                    cond.notify_all()
-
-            stage_seen: dict[tuple[int, int], float] = {}
-
-            def on_stage(sample):
-                now = time.perf_counter()
-                try:
-                    m = decode(sample.payload.to_bytes(), Stage)
-                except DecodeError:
-                    return
-                with cond:
-                    stage_seen.setdefault((m.epoch, m.stage), now)
-                    current[0] = max(current[0], (m.epoch, m.stage))
-                    cond.notify_all()
-
-            s.declare_subscriber(keys.all_status("default"), on_status)
-            s.declare_subscriber(keys.stage("default"), on_stage)
-            pubs = {r: s.declare_publisher(keys.pose("default", r)) for r in robots}
-            evs = {r: s.declare_publisher(keys.event("default", r), express=True) for r in robots}
-            starts = {r.id: r for r in world.robots}
-            pos = {r: (starts[r].position.x, starts[r].position.y) for r in robots}
-
-            def move() -> None:
-                """Every robot to a new point of its start sector, 0.4 m from its walls."""
-                for r in robots:
-                    sec = world.sector(starts[r].sector)
-                    pos[r] = (round(rng.uniform(sec.xmin + 0.4, sec.xmax - 0.4), 3),
-                              round(rng.uniform(sec.ymin + 0.4, sec.ymax - 0.4), 3))
-
-            def poses(tick: int) -> None:
-                for r in robots:
-                    pubs[r].put(encode(Pose("worldsim", r, tick * 0.05, tick, pos[r][0],
-                                            pos[r][1], 0.0, starts[r].sector)))
-
-            co = sup.start("coordinator", python_cmd(
-                "coordinator", "--world", world_name, "--robots", str(n_agents),
-                *_flags(router, ep[1], ep[0]), "--log", f"/tmp/stage-bench-{ports[1]}.log"))
-            co.wait_ready(30)
-            for i, r in enumerate(robots):
-                sup.start(f"agent-{r}", python_cmd("agent", "--id", str(r), "--world", world_name,
-                                                    *_flags(router, ep[2 + i], ep[0], ep[1]),
-                                                    "--quiet"))
-            for r in robots:
-                sup.get(f"agent-{r}").wait_ready(30)
-            tick = 0
-            deadline = time.monotonic() + 30
-            while current[0] == (0, 0) and time.monotonic() < deadline:
-                tick += 1
-                poses(tick)
-                time.sleep(0.05)
-            for k in range(stages):
-                with cond:
-                    sid = current[0]
-                    cond.wait_for(lambda: got.get(sid, set()) >= set(robots), timeout=5)
-                r = robots[k % len(robots)]
-                move()
-                tick += 1
-                poses(tick)
-                t0 = time.perf_counter()
-                evs[r].put(encode(Event(str(r), r, sid[0], sid[1], "done", starts[r].sector,
-                                        qpos(pos[r][0]), qpos(pos[r][1]))))
-                with cond:
-                    ok = cond.wait_for(lambda: current[0] > sid and
-                                       got.get(current[0], set()) >= set(robots), timeout=5)
-                    staged = current[0] > sid
-                if ok:
-                    out.lat.append((time.perf_counter() - t0) * 1000.0)
-                else:
-                    out.timeouts += 1
-                if staged:
-                    out.co_lat.append((stage_seen[current[0]] - t0) * 1000.0)
-                else:
-                    out.co_timeouts += 1
-            with cond:
-                out.plans = {tuple(sorted(a.items())) for sid_, a in acts.items()
-                             if set(a) >= set(robots)}
+            heard = _Listener(tk.keyring("observer") if tk else Keyring.none())
+            fin = _Finisher(s, world, robots, tk, seed)
+            bare = keys.alive("default", "worldsim")
+            token = s.liveliness().declare_token(keys.alive(
+                "default", "worldsim", None,
+                fin.rings["worldsim"].token_proof(bare, ["coordinator"])))
+            s.declare_subscriber(keys.all_status("default"), heard.on_status)
+            s.declare_subscriber(keys.stage("default"), heard.on_stage)
+            _start_team(sup, world_name, robots, router, ep,
+                        f"/tmp/stage-bench-{ports[1]}.log", kflag)
+            _measure(heard, fin, stages, out)
+            _forge(s, heard, fin, out)
             token.undeclare()
     return out
+
+
+def _bench_keys(world, auth: bool, d: Path):
+    """(team keys, role -> its --key-file flags) for an authenticated run, the key files
+    written to `d`; else (None, no flags)."""
+    if not auth:
+        return None, lambda role: []
+    tk = TeamKeys.fresh("default", [r.id for r in world.robots])
+    write_key_files(tk, d)
+    return tk, lambda role: ["--key-file", str(d / f"{role}.key")]
+
+
+def tag_cost(n: int = 20000) -> tuple[float, float]:
+    """(µs to tag a stage-sized sample for 11 readers, µs to check one tag)."""
+    tk = TeamKeys.fresh("default", range(1, 11))
+    co, ag = tk.keyring("coordinator"), tk.keyring("agent-1")
+    payload, key = bytes(600), "nashteam/default/stage"
+    readers = [agent_role(r) for r in range(1, 11)] + ["observer"]
+    t0 = time.perf_counter()
+    for _ in range(n):
+        att = co.tag(key, payload, readers)
+    t1 = time.perf_counter()
+    for _ in range(n):
+        ag.check_raw(key, payload, att, "coordinator")
+    t2 = time.perf_counter()
+    return (t1 - t0) / n * 1e6, (t2 - t1) / n * 1e6
+
+
+def _auth_line(what: str, res: StageRun) -> str:
+    """What the keys did in one run: the drops that show who checked what."""
+    def auth_drops(d: dict) -> str:
+        a = {k: v for k, v in sorted(d.items())
+             if k.startswith("auth") or "forged" in k or "unauth" in k}
+        return ", ".join(f"{k} {v}" for k, v in a.items()) or "none"
+
+    agents = "; ".join(f"agent {r}: {auth_drops(d) if d is not None else 'no reply'}"
+                       for r, d in sorted(res.agent_drops.items()))
+    return (f"auth check ({what}): {'keys' if res.keyed else 'no keys'}; samples the observer "
+            f"key did not authenticate {res.unauthentic}; unsigned done event "
+            f"{res.unsigned_event}; auth drops after an unsigned stage: coordinator "
+            f"{auth_drops(res.co_drops)}; {agents}")
 
 
 def _generated(robots: int) -> str:
@@ -253,7 +407,13 @@ def main() -> None:
     ap.add_argument("--stages", type=int, default=200)
     ap.add_argument("--router", action="store_true",
                     help="also measure every path with all processes clients of a nashteam router")
+    ap.add_argument("--auth", action="store_true",
+                    help="also measure every stage path with every process authenticating")
     a = ap.parse_args()
+    if a.auth:
+        tag_us, check_us = tag_cost()
+        print(f"auth: tagging a 600-byte stage for 11 readers {tag_us:.1f} µs, "
+              f"checking one tag {check_us:.1f} µs", flush=True)
     with Supervisor() as routers:
         router = _start_router(routers) if a.router else None
         modes = [("peer to peer", None)] + ([("clients via router", router)] if router else [])
@@ -265,18 +425,22 @@ def main() -> None:
             xs = plain_latency(PLAIN_N, router=r)
             print(_row(f"plain Zenoh put -> callback ({how})", "-", xs,
                        f"{PLAIN_N - len(xs)} lost"), flush=True)
+        checks = []
         for n in a.agents:
             world = "paper-office" if n <= 3 else _generated(n)
             label = "paper-office" if n <= 3 else "generated office, ~100 vertices"
             for how, r in modes:
-                res = stage_latency(world, n, a.stages, router=r)
-                print(_row(f"done event -> coordinator's stage received ({label}, {how})", n,
-                           res.co_lat, res.co_timeouts))
-                print(_row(f"done event -> all agents hold the new action ({label}, {how})", n,
-                           res.lat, res.timeouts, len(res.plans),
-                           "p50 < 2, p99 < 10 (10 agents)"), flush=True)
+                for auth in (False, True) if a.auth else (False,):
+                    res = stage_latency(world, n, a.stages, router=r, auth=auth)
+                    what = f"{label}, {how}" + (", authenticated" if auth else "")
+                    print(_row(f"done event -> coordinator's stage received ({what})", n,
+                               res.co_lat, res.co_timeouts))
+                    print(_row(f"done event -> all agents hold the new action ({what})", n,
+                               res.lat, res.timeouts, len(res.plans),
+                               "p50 < 2, p99 < 10 (10 agents)"), flush=True)
+                    checks.append(_auth_line(what, res))
+        print("\n".join(["", *checks]))
         print(f"run time {time.monotonic() - t_start:.0f} s")
-
 
 if __name__ == "__main__":
     main()
