@@ -59,7 +59,7 @@ from shared.wire.transport import ZenohArgs, open_session
 from shared.core.worldfile import load_world
 from tests.waiting import wait_until
 
-__all__ = ["Team", "StageLine", "EndLine", "Line", "monotonic_visited"]
+__all__ = ["Team", "StageLine", "EndLine", "Line", "monotonic_visited", "child_pids"]
 
 _STAGE = re.compile(r"STAGE (\d+)\.(\d+) reason=(\w+) members=([\d,]*) visited=(\d+)/(\d+) "
                     r"tick=(\d+)")
@@ -432,3 +432,19 @@ def env_repeat(default: int = 1) -> int:
         return max(1, int(os.environ.get("FAULTS_REPEAT", default)))
     except ValueError:
         return default
+
+
+def child_pids(pid: int) -> list[int]:
+    """The pids whose parent is `pid` (from /proc, as anyone on the host can read them)."""
+    out = []
+    for d in Path("/proc").iterdir():
+        if not d.name.isdigit():
+            continue
+        try:
+            stat = (d / "stat").read_text()
+        except OSError:
+            continue
+        if int(stat.rsplit(")", 1)[1].split()[1]) == pid:
+            out.append(int(d.name))
+    return out
+

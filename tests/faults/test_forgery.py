@@ -25,6 +25,7 @@ from shared.wire.auth import Keyring
 from shared.wire.messages import Control, End, Event, Pose, Stage, decode, encode
 from shared.wire.supervise import python_cmd
 from shared.wire.transport import ZenohArgs, open_session
+from tests.faults.harness import child_pids
 
 pytestmark = [pytest.mark.timeout(300), pytest.mark.slow]
 
@@ -42,16 +43,8 @@ def _endpoints(launcher: int) -> list[str]:
     """Where the run's worldsim and coordinator listen (read from their command lines,
     as anyone on the host can with ps)."""
     out = []
-    for d in Path("/proc").iterdir():
-        if not d.name.isdigit():
-            continue
-        try:
-            stat = (d / "stat").read_text()
-        except OSError:
-            continue
-        if int(stat.rsplit(")", 1)[1].split()[1]) != launcher:
-            continue
-        args = _cmdline(int(d.name))
+    for pid in child_pids(launcher):
+        args = _cmdline(pid)
         if "--listen" in args and ("worldsim" in args or "coordinator" in args):
             out.append(args[args.index("--listen") + 1])
     return out

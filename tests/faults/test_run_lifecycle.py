@@ -13,24 +13,9 @@ from pathlib import Path
 import pytest
 
 from shared.wire.supervise import python_cmd
+from tests.faults.harness import child_pids
 
 pytestmark = [pytest.mark.timeout(180), pytest.mark.slow]
-
-
-def _children(pid: int) -> list[int]:
-    """The pids whose parent is `pid` (from /proc)."""
-    out = []
-    for d in Path("/proc").iterdir():
-        if not d.name.isdigit():
-            continue
-        try:
-            stat = (d / "stat").read_text()
-        except OSError:
-            continue
-        ppid = int(stat.rsplit(")", 1)[1].split()[1])
-        if ppid == pid:
-            out.append(int(d.name))
-    return out
 
 
 def _alive(pid: int) -> bool:
@@ -86,7 +71,7 @@ def test_every_child_dies_with_nashteam_run(tmp_path, how):
     run = _Run(tmp_path)
     try:
         run.wait_for("STAGE")
-        kids = _children(run.proc.pid)
+        kids = child_pids(run.proc.pid)
         assert len(kids) == 4, kids  # worldsim, coordinator, two agents
         t0 = time.monotonic()
         if how == "SIGINT-twice":
