@@ -367,92 +367,124 @@ def run_agent(cfg: AgentConfig, world: World, stop: threading.Event) -> int:
     inbox = Inbox()
     with open_session(cfg.zenoh) as session:
         agent = Agent(cfg, world, session)
-        team, rid = cfg.zenoh.team, cfg.robot
-        session.declare_subscriber(keys.scan(team, rid), inbox.sink(_SCAN))
-        session.declare_subscriber(keys.stage(team), inbox.sink(_STAGE))
-        session.declare_subscriber(keys.end(team), inbox.sink(_END))
-        session.liveliness().declare_subscriber(keys.alive(team, "coordinator"),
-                                                inbox.sink(_COORD), history=True)
-        state_key = keys.agent_state(team, rid)
-
-        def on_query(q) -> None:
-            body = agent.snapshot()
-            q.reply(state_key, body, attachment=cfg.keys.tag(state_key, body, _TO_TEAM))
-
-        session.declare_queryable(state_key, on_query)
-        agent.publish_status()
-        bare = keys.alive(team, "agent", rid)
-        token = session.liveliness().declare_token(keys.alive(
-            team, "agent", rid, cfg.keys.token_proof(bare, ("coordinator", "worldsim"))))
+        token = _declare(session, agent, cfg, inbox)
         from shared.wire.runtime import announce_ready
-        announce_ready("agent", robot=rid, team=team)
-        waiting: Scan | None = None
-        withheld = False
-        since = 0.0
+        announce_ready("agent", robot=cfg.robot, team=cfg.zenoh.team)
         # a process frozen for 3/4 of the lease (SIGSTOP, a hung host) may have been
         # dropped by the others (they drop it a lease after its last keep-alive, sent every
         # lease/4), so the stage it holds is not to be trusted; a shorter gap is load, and
         # acting on it would make a loaded machine change the run
         watch = _Watch((cfg.zenoh.lease_ms or DEFAULT_LEASE_MS) * 0.75 / 1000.0, stop)
+        loop = _Loop(agent, cfg, inbox, watch)
         try:
             while not stop.is_set() and not agent.ended:
-                inbox.wait(0.05)
-                now = time.monotonic()
-                frozen = watch.frozen(now)
-                if frozen:
-                    agent.mark_stale(f"process frozen {frozen:.1f} s")
-                    waiting, withheld = None, False
-                agent.check_stale(now)
-                stages: list[bytes] = []
-                for kind, sample in inbox.drain():
-                    if kind in _FROM and not cfg.keys.check(sample, _FROM[kind]):
-                        agent.drops.drop(f"auth:{kind}")  # not the team's, or not its role's
-                        continue
-                    payload = sample.payload.to_bytes()
-                    if kind == _STAGE:
-                        stages.append(payload)  # only the newest of a burst is planned
-                        continue
-                    if stages:
-                        _newest_stage(agent, stages)
-                    if kind == _COORD:
-                        agent.coordinator_alive = sample.kind == zenoh.SampleKind.PUT
-                    elif kind == _END:
-                        agent.handle_end(payload)
-                    else:
-                        try:
-                            scan = decode(payload, Scan)
-                            if scan.robot != rid or scan.sender != "worldsim":
-                                raise DecodeError("scan for another robot")
-                        except DecodeError:
-                            agent.drops.drop("scan")
-                            continue
-                        if waiting is None:
-                            since = time.monotonic()
-                        elif withheld:  # the world moved on without us (grace): answer anew
-                            withheld = False
-                        waiting = scan  # a newer tick supersedes one left unanswered
-                if stages:
-                    _newest_stage(agent, stages)
-                frozen = watch.frozen(time.monotonic())  # also mid-iteration, before acting
-                if frozen:
-                    agent.mark_stale(f"process frozen {frozen:.1f} s")
-                    waiting, withheld = None, False
-                if waiting is not None:
-                    if agent.must_wait(waiting) and time.monotonic() - since < cfg.stage_wait:
-                        continue
-                    if withheld:
-                        agent.answer_stopped(waiting)
-                        withheld, waiting = False, None
-                    elif agent.handle_scan(waiting):
-                        waiting = None
-                    else:
-                        withheld, since = True, time.monotonic()
+                loop.step()
         finally:
             agent.stop_robot()
             token.undeclare()
-            print(f"DROPS agent-{rid} {json.dumps(agent.drops.snapshot(), sort_keys=True)}",
+            print(f"DROPS agent-{cfg.robot} {json.dumps(agent.drops.snapshot(), sort_keys=True)}",
                   flush=True)
     return 0
+
+
+def _declare(session, agent: Agent, cfg: AgentConfig, inbox: Inbox):
+    """Subscribe the agent's inputs into `inbox`, serve its state; its liveliness token."""
+    team, rid = cfg.zenoh.team, cfg.robot
+    session.declare_subscriber(keys.scan(team, rid), inbox.sink(_SCAN))
+    session.declare_subscriber(keys.stage(team), inbox.sink(_STAGE))
+    session.declare_subscriber(keys.end(team), inbox.sink(_END))
+    session.liveliness().declare_subscriber(keys.alive(team, "coordinator"),
+                                            inbox.sink(_COORD), history=True)
+    state_key = keys.agent_state(team, rid)
+
+    def on_query(q) -> None:
+        body = agent.snapshot()
+        q.reply(state_key, body, attachment=cfg.keys.tag(state_key, body, _TO_TEAM))
+
+    session.declare_queryable(state_key, on_query)
+    agent.publish_status()
+    bare = keys.alive(team, "agent", rid)
+    return session.liveliness().declare_token(keys.alive(
+        team, "agent", rid, cfg.keys.token_proof(bare, ("coordinator", "worldsim"))))
+
+
+class _Loop:
+    """The agent's single loop: drain the inbox, plan the newest stage, answer the scan.
+
+    Every scan of this robot gets exactly one command (lockstep): `waiting` is the newest
+    unanswered scan; it waits for the stage it announces, and after an event the answer
+    is withheld until the next stage exists (docs/protocol.md)."""
+
+    def __init__(self, agent: Agent, cfg: AgentConfig, inbox: Inbox, watch: "_Watch"):
+        self.agent, self.cfg, self.inbox, self.watch = agent, cfg, inbox, watch
+        self.waiting: Scan | None = None
+        self.withheld = False
+        self.since = 0.0
+
+    def step(self) -> None:
+        agent = self.agent
+        self.inbox.wait(0.05)
+        now = time.monotonic()
+        self._check_frozen(now)
+        agent.check_stale(now)
+        stages: list[bytes] = []
+        for kind, sample in self.inbox.drain():
+            self._take(kind, sample, stages)
+        if stages:
+            _newest_stage(agent, stages)
+        self._check_frozen(time.monotonic())  # also mid-iteration, before acting
+        if self.waiting is not None:
+            self._answer()
+
+    def _check_frozen(self, now: float) -> None:
+        frozen = self.watch.frozen(now)
+        if frozen:
+            self.agent.mark_stale(f"process frozen {frozen:.1f} s")
+            self.waiting, self.withheld = None, False
+
+    def _take(self, kind: str, sample, stages: list[bytes]) -> None:
+        agent = self.agent
+        if kind in _FROM and not self.cfg.keys.check(sample, _FROM[kind]):
+            agent.drops.drop(f"auth:{kind}")  # not the team's, or not its role's
+            return
+        payload = sample.payload.to_bytes()
+        if kind == _STAGE:
+            stages.append(payload)  # only the newest of a burst is planned
+            return
+        if stages:
+            _newest_stage(agent, stages)
+        if kind == _COORD:
+            agent.coordinator_alive = sample.kind == zenoh.SampleKind.PUT
+        elif kind == _END:
+            agent.handle_end(payload)
+        else:
+            self._take_scan(payload)
+
+    def _take_scan(self, payload: bytes) -> None:
+        try:
+            scan = decode(payload, Scan)
+            if scan.robot != self.cfg.robot or scan.sender != "worldsim":
+                raise DecodeError("scan for another robot")
+        except DecodeError:
+            self.agent.drops.drop("scan")
+            return
+        if self.waiting is None:
+            self.since = time.monotonic()
+        elif self.withheld:  # the world moved on without us (grace): answer anew
+            self.withheld = False
+        self.waiting = scan  # a newer tick supersedes one left unanswered
+
+    def _answer(self) -> None:
+        agent, scan = self.agent, self.waiting
+        if agent.must_wait(scan) and time.monotonic() - self.since < self.cfg.stage_wait:
+            return
+        if self.withheld:
+            agent.answer_stopped(scan)
+            self.withheld, self.waiting = False, None
+        elif agent.handle_scan(scan):
+            self.waiting = None
+        else:
+            self.withheld, self.since = True, time.monotonic()
 
 
 def _check_stage(stage: StageInput, world: World) -> None:

@@ -7,7 +7,7 @@ import textwrap
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[2]
-SCOPE = ("shared",)  # agent/, worldsim/ and coordinator/ are not checked yet
+SCOPE = ("shared", "agent", "worldsim", "coordinator")
 MAX_LINES = 60
 
 
