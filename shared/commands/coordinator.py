@@ -34,7 +34,9 @@ def configure(p: argparse.ArgumentParser) -> None:
                    help="the stage game the replicas solve (default team)")
     p.add_argument("--energy", choices=ENERGY_MODES, default="physical",
                    help="I_E semantics put in every stage input (default physical)")
-    p.add_argument("--planner", default="game", help="planner field of the stage input (default game)")
+    p.add_argument("--planner", default="game", metavar="NAME",
+                   help="planner field of the stage input: game (default), game-time, "
+                        "uncoordinated, greedy, lookahead[-H], optimal, route")
     p.add_argument("--settle", type=float, default=0.5, metavar="S",
                    help="after a restart, seconds before the first stage may form (default 0.5)")
     p.add_argument("--query-timeout", type=float, default=1.0, metavar="S",
@@ -54,6 +56,12 @@ def run(args: argparse.Namespace) -> int:
     n = len(world.robots)
     if args.robots is not None and not 1 <= args.robots <= n:
         raise UsageError(f"--robots {args.robots}: world {world.name!r} has {n} robots (1..{n})")
+    from shared.core.planners import canonical
+
+    try:
+        planner = canonical(args.planner)
+    except ValueError as e:
+        raise UsageError(f"--planner: {e}") from None
     for flag, v in (("--settle", args.settle), ("--query-timeout", args.query_timeout)):
         if v < 0:
             raise UsageError(f"{flag} must be >= 0, not {v:g}")
@@ -63,7 +71,7 @@ def run(args: argparse.Namespace) -> int:
 
     cfg = CoordinatorConfig(world=world, zenoh=z, log=log, summary=summary, robots=args.robots,
                             settle=args.settle, query_timeout=args.query_timeout,
-                            game=args.game, energy=args.energy, planner=args.planner,
+                            game=args.game, energy=args.energy, planner=planner,
                             keys=keyring_for(z.key_file, z.team, "coordinator"))
     stop = stop_event()
     from shared.wire.stagelog import LogError

@@ -20,6 +20,9 @@ def configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("--rtf", type=float, default=None,
                    help="pace worldsim at this real-time factor instead of lockstep")
     p.add_argument("--team", default="default", help="team name (key prefix nashteam/<team>)")
+    p.add_argument("--planner", default="game", metavar="NAME",
+                   help="the planner every replica runs: game (the paper, default), game-time, "
+                        "uncoordinated, greedy, lookahead[-H], optimal, route")
     p.add_argument("--run-dir", default=None, help="run folder (default runs/<time>-<world>)")
     p.add_argument("--timeout", type=float, default=300.0, help="wall seconds before giving up")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
@@ -47,13 +50,19 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError(f"--rtf {args.rtf:g}: give a real-time factor >= 0 (0: unpaced)")
     if not (math.isfinite(args.timeout) and args.timeout > 0):
         raise UsageError(f"--timeout {args.timeout:g}: give a positive number of seconds")
+    from shared.core.planners import canonical
+
+    try:
+        planner = canonical(args.planner)
+    except ValueError as e:
+        raise UsageError(f"--planner: {e}") from None
     stamp = datetime.now().strftime("%Y%m%d-%H%M%S")
     run_dir = _writable_dir(Path(args.run_dir or Path("runs") / f"{stamp}-{world.name}").resolve())
     return run_team(TeamRun(world_arg=args.world, world=world,
                             robots=tuple(r.id for r in world.robots[:n]), run_dir=run_dir,
                             team=args.team, seed=args.seed, rtf=args.rtf, timeout=args.timeout,
                             quiet=args.quiet, record=not args.no_record,
-                            report=not args.no_report))
+                            report=not args.no_report, planner=planner))
 
 
 def _writable_dir(d: Path) -> Path:

@@ -19,7 +19,7 @@ from dataclasses import dataclass, field, replace
 from shared.core.actions import Action
 from shared.core.model import Model
 from shared.core.planners import DONE, UNREACHABLE, Planner, canonical
-from shared.core.quant import as_cost, q
+from shared.core.quant import as_cost, q, qprob
 from shared.core.stage import Member, StageInput
 from shared.core.world import Point, World
 
@@ -87,13 +87,15 @@ def simulate(world: World, mode: str = "sync", planner: Planner | str | None = N
              robots: tuple[int, ...] | None = None, game: str = "team",
              energy: str = "physical", max_stages: int | None = None,
              starts: dict[int, tuple[str, Point]] | None = None,
-             name: str | None = None) -> Run:
+             name: str | None = None, beliefs: dict[str, float] | None = None) -> Run:
     """Play the exploration of `world` to its end; see the module docstring.
 
     `planner` is a `Planner` (it plans the stages' `planner` field, "game"), a planner
     name from `shared.core.planners.PLANNERS` (every stage input carries it, in its canonical
     spelling), or None for the game planner with the exact solver. `name` gives the
-    planner name with a `Planner` object (e.g. one with another solver).
+    planner name with a `Planner` object (e.g. one with another solver). `beliefs`
+    (door id -> open probability) replaces the map's door beliefs in every stage input,
+    e.g. 0 for doors the team knows are closed.
     """
     if mode not in MODES:
         raise ValueError(f"unknown mode {mode!r}; use one of {MODES}")
@@ -103,6 +105,9 @@ def simulate(world: World, mode: str = "sync", planner: Planner | str | None = N
     planner = planner or Planner(world)
     m = planner.model()
     first = _first_stage(world, robots, game, energy, kind, starts)
+    if beliefs:
+        first = replace(first, beliefs=tuple((d, qprob(beliefs[d]) if d in beliefs else o)
+                                             for d, o in first.beliefs))
     st = _State(m, first)
     ids = st.ids
     run = Run(world.name, mode, ids, distance={r: 0.0 for r in ids}, energy={r: 0.0 for r in ids},

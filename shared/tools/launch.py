@@ -50,6 +50,7 @@ class TeamRun:
     quiet: bool = False
     record: bool = True
     report: bool = True
+    planner: str = "game"  # the stage inputs' planner field (shared.core.planners.canonical)
 
 
 class Interrupted(KeyboardInterrupt):
@@ -135,7 +136,7 @@ def _start_sim(sup: Supervisor, cfg: TeamRun, ep: list[str], kdir: Path):
     co = sup.start("coordinator", python_cmd(
         "coordinator", "--world", cfg.world_arg, "--robots", n, "--listen", ep[1],
         "--connect", ep[0], "--log", str(cfg.run_dir / "stages.log"),
-        "--summary", str(cfg.run_dir / "summary.json"), *team,
+        "--summary", str(cfg.run_dir / "summary.json"), "--planner", cfg.planner, *team,
         "--key-file", str(kdir / "coordinator.key")))
     co.wait_ready(30)
     return co

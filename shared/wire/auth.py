@@ -36,7 +36,7 @@ from typing import Iterable
 import msgpack
 
 __all__ = ["PROTOCOL", "Keyring", "TeamKeys", "KeyFileError", "roles_for", "agent_role",
-           "write_key_files", "FIXED_ROLES", "keyring_for", "Tokens", "owner_of"]
+           "write_key_files", "FIXED_ROLES", "keyring_for", "take_warnings", "Tokens", "owner_of"]
 
 PROTOCOL = 1  # the authentication protocol; in every key, and in every key file
 FIXED_ROLES = ("coordinator", "worldsim", "operator", "observer")
@@ -215,15 +215,24 @@ def write_key_files(keys: TeamKeys, out: Path, roles: Iterable[str] | None = Non
     return written
 
 
-def keyring_for(key_file: str | None, team: str, role: str, warn=None) -> Keyring:
-    """The keyring a process of `role` runs with: from its key file, or none (and a warning
-    line on stderr, or through `warn`) without one. UsageError for a bad file."""
-    import sys
+_PENDING: list[str] = []  # warnings said once the process is up (a bad command line: one line)
 
+
+def take_warnings() -> list[str]:
+    """The warnings `keyring_for` kept back, once (shared.wire.runtime.announce_ready)."""
+    out = list(_PENDING)
+    _PENDING.clear()
+    return out
+
+
+def keyring_for(key_file: str | None, team: str, role: str, warn=None) -> Keyring:
+    """The keyring a process of `role` runs with: from its key file, or none without one
+    (a warning on stderr when the process is ready, or through `warn`). UsageError for a
+    bad file."""
     from shared.errors import UsageError
 
     if key_file is None:
-        (warn or (lambda s: print(s, file=sys.stderr, flush=True)))(
+        (warn or _PENDING.append)(
             f"warning: no --key-file: {role} neither authenticates what it sends nor checks "
             f"what it receives")
         return Keyring.none()

@@ -84,7 +84,12 @@ def stop_event() -> threading.Event:
 
 
 def announce_ready(role: str, **info) -> None:
-    """Print the READY line supervisors and tests wait for."""
+    """Print the READY line supervisors and tests wait for (after any warning kept back
+    until the process was up: shared.wire.auth.take_warnings)."""
+    from shared.wire.auth import take_warnings
+
+    for w in take_warnings():
+        print(w, file=sys.stderr, flush=True)
     extra = " ".join(f"{k}={v}" for k, v in info.items())
     print(f"{READY} {role} {extra}".rstrip(), flush=True)
     sys.stdout.flush()

@@ -17,13 +17,16 @@ and returns the joint action in member order. `Planner.plan` runs the common pre
   itself, and `canonical` names it "game" so its stage inputs and digests are the game's.
 - `optimal`: the offline minimum of the team completion time for small worlds, replanned
   every stage (shared.core.planners.optimal).
+- `route`: the team game whose I_D is each robot's remaining route: min-max routing of
+  the whole team over the unexplored goal sectors in exact drive times, every robot taking
+  the first operator of its route (beyond the paper; shared.core.planners.route).
 
 The `game` field of the stage input ("team"/"selfish") applies to the `game` planner only.
 """
 
 from __future__ import annotations
 
-from shared.core.planners import baselines, game, horizon, optimal
+from shared.core.planners import baselines, game, horizon, optimal, route
 from shared.core.planners.base import PlannerFn
 
 __all__ = ["PLANNERS", "REGISTRY", "parse_planner", "canonical", "resolve"]
@@ -35,6 +38,7 @@ REGISTRY: dict[str, PlannerFn] = {
     "greedy": baselines.plan_greedy,
     "lookahead": horizon.plan_lookahead,
     "optimal": optimal.plan_optimal,
+    "route": route.plan_route,
 }
 PLANNERS = tuple(REGISTRY)
 DEFAULT_HORIZON = 2

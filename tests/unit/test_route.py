@@ -1,0 +1,303 @@
+"""The `route` planner: exact drive times, exact small solves, determinism across processes,
+never below the optimum, complete on generated worlds (doors closed too), stable routes."""
+
+from __future__ import annotations
+
+import itertools
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from shared.core.logsim import simulate
+from shared.core.model import INF
+from shared.core.planners import Planner
+from shared.core.planners.base import Context
+from shared.core.planners import route as R
+from shared.core.planners.optimal import optimal_makespan, robot_table
+from shared.core.planners.timegraph import TimeGraph, seconds
+from shared.core.stage import StageInput
+from shared.core.worldfile import load_world
+from shared.core.worldgen import generate
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def _ctx(planner: Planner, st: StageInput) -> Context:
+    m, g, un = planner.game(st)
+    return Context(st, m, g, tuple(m.index[x.vertex] for x in st.members), un, "exact", 0)
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_first_entry_times_equal_the_optimum_s_single_robot_tables(seed):
+    world = generate(3 + seed % 4, seed, robots=3, same_sector=seed % 2 == 0, back_door=0.3)
+    m = Planner(world).model()
+    tg = TimeGraph(m, expected=False)
+    for r in world.robots:
+        v = m.index[r.sector]
+        reach = tg.reach((v, round(r.position.x * 1e6), round(r.position.y * 1e6)))
+        goals = [g for g in range(m.n_sectors) if g != v]
+        table, _ = robot_table(m, v, r.position, goals)
+        for i, g in enumerate(goals):
+            # positions are carried in micrometres: a few um of rounding per drive
+            assert seconds(reach.first[g]) == pytest.approx(table[1 << i], abs=1e-5)
+
+
+def _chain(p, i, route):
+    s, w = p.starts[i], 0
+    for g in route:
+        w += p.W[s][g]
+        s = p.E[s][g]
+    return w
+
+
+def _brute(p) -> tuple[int, int]:
+    """min (max, sum) over every assignment and order (tiny problems only)."""
+    n, G = len(p.starts), len(p.goals)
+    best = None
+    for owner in itertools.product(range(n), repeat=G):
+        per = [[g for g in range(G) if owner[g] == i] for i in range(n)]
+        ws = [min(_chain(p, i, list(o)) for o in itertools.permutations(r)) for i, r in enumerate(per)]
+        key = (max(ws), sum(ws))
+        best = key if best is None or key < best else best
+    return best
+
+
+def _stage_problems(world, n, planner="greedy", lo=2, hi=5):
+    run = simulate(world, "event", planner=planner, robots=tuple(range(1, n + 1)))
+    pl = Planner(world)
+    for rec in run.stages:
+        ctx = _ctx(pl, rec.input)
+        if lo <= len(ctx.unexplored) <= hi:
+            yield ctx
+
+
+@pytest.mark.parametrize("together", [False, True], ids=["spread", "together"])
+def test_exact_solve_is_the_brute_force_minimum(together):
+    checked = 0
+    for seed in (1, 2):
+        world = generate(5, seed, robots=3, same_sector=together, back_door=0.3)
+        for ctx in list(_stage_problems(world, 3))[::2]:
+            p, _ = R.build(ctx)
+            routes = R.exact(p)
+            ws = R.route_weights(p, routes)
+            assert (max(ws), sum(ws)) == _brute(p)
+            assert sorted(g for r in routes for g in r) == list(range(len(p.goals)))
+            checked += 1
+    assert checked >= 4
+
+
+def test_local_search_reaches_the_exact_minimum_on_small_problems():
+    for seed in (1, 2, 3):
+        world = generate(16, seed, robots=8, same_sector=True, back_door=0.2)
+        for ctx in list(_stage_problems(world, 8, lo=5, hi=8))[::3]:
+            p, _ = R.build(ctx)
+            ws_exact = R.route_weights(p, R.exact(p))
+            ws_ls = R.route_weights(p, R._Search(p, R.BUDGET).run())
+            assert max(ws_ls) == max(ws_exact)
+
+
+@pytest.mark.parametrize("together", [False, True], ids=["spread", "together"])
+def test_route_never_beats_the_optimum_and_matches_it_on_small_offices(together):
+    ratios = []
+    for seed in range(1, 9):
+        world = generate(5, seed, robots=4, same_sector=together, back_door=0.2)
+        m = Planner(world).model()
+        verts = [m.index[r.sector] for r in world.robots]
+        best = optimal_makespan(m, verts, [r.position for r in world.robots],
+                                frozenset(m.goal) - set(verts))
+        run = simulate(world, "event", planner="route")
+        assert run.status == "complete"
+        # 1 um per stage of slack: stage inputs carry positions in micrometres
+        assert run.makespan >= best - 1e-6 * (len(run.stages) + 1)
+        ratios.append(run.makespan / best)
+    assert sorted(ratios)[len(ratios) // 2] <= 1.0 + 1e-4
+
+
+def _reachable(world, beliefs) -> bool:
+    m = Planner(world).model(tuple((d, round(p * 1e6)) for d, p in beliefs.items()))
+    starts = [m.index[r.sector] for r in world.robots]
+    return all(any(m.dist[v, g] != INF for v in starts) for g in m.goal)
+
+
+def _closable(world) -> list[str]:
+    """Doors closed one after another (file order) while every goal stays reachable."""
+    closed: dict[str, float] = {}
+    for d in world.doors:
+        trial = dict(closed, **{d.id: 0.0})
+        if _reachable(world, trial):
+            closed = trial
+    return sorted(closed)
+
+
+@pytest.mark.parametrize("rooms,seeds", [(5, 8), (9, 6), (16, 3)])
+def test_route_completes_generated_worlds_with_doors_closed(rooms, seeds):
+    """Doors the team knows are closed (belief 0): complete whenever every goal sector is
+    still reachable, 'unreachable' otherwise; and with doors believed less open than the
+    map says (after failed traversals) too."""
+    outcomes = []
+    for seed in range(seeds):
+        world = generate(rooms, seed, robots=1 + seed % 4, same_sector=seed % 2 == 1,
+                         back_door=0.3)
+        doors = [d.id for d in world.doors]
+        for closed in (_closable(world), doors[seed % len(doors)::4]):
+            beliefs = {d: 0.0 for d in closed}
+            run = simulate(world, "event", planner="route", beliefs=beliefs)
+            want = "complete" if _reachable(world, beliefs) else "unreachable"
+            assert run.status == want, (rooms, seed, closed, run.status)
+            outcomes.append((want, len(closed)))
+            if want == "complete":
+                assert set(run.visited) >= set(world.goal)
+        lowered = {d.id: d.open_probability / 16 for d in world.doors[::2]}
+        assert simulate(world, "event", planner="route", beliefs=lowered).status == "complete"
+    assert any(w == "complete" and k > 0 for w, k in outcomes)
+    assert any(w == "unreachable" for w, k in outcomes)
+
+
+@pytest.mark.parametrize("together", [False, True], ids=["spread", "together"])
+def test_route_completes_generated_offices_in_both_modes(together):
+    for seed in range(4):
+        world = generate(12 + 4 * seed, seed, robots=2 + 2 * seed, same_sector=together,
+                         back_door=0.2)
+        for mode in ("event", "sync"):
+            run = simulate(world, mode, planner="route")
+            assert run.status == "complete", (seed, mode)
+
+
+def route_changes(world, robots, planner="route") -> tuple[int, int]:
+    """(route changes, quiet stages) of a logical run: a quiet stage brings no new visit,
+    door belief or membership; a change is any robot's route (its goal sectors in order)
+    differing from the stage before."""
+    run = simulate(world, "event", planner=planner, robots=robots)
+    pl = Planner(world)
+    prev = None
+    changes = quiet = 0
+    for rec in run.stages:
+        st = rec.input
+        ctx = _ctx(pl, st)
+        p, routes, _ = R.routes_of(ctx)
+        cur = (st.visited, st.beliefs, tuple(x.robot for x in st.members),
+               [[p.goals[g] for g in r] for r in routes])
+        if prev is not None and prev[:3] == cur[:3]:
+            quiet += 1
+            changes += prev[3] != cur[3]
+        prev = cur
+    return changes, quiet
+
+
+@pytest.mark.parametrize("together", [False, True], ids=["spread", "together"])
+def test_routes_never_change_on_quiet_stages_while_solved_exactly(together):
+    """Small offices (at most EXACT_GOALS goals from the first stage on): every stage is the
+    exact optimum, which a quiet stage cannot change."""
+    total = 0
+    for seed in range(1, 7):
+        world = generate(5, seed, robots=6, same_sector=together, back_door=0.2)
+        for n in (2, 4, 6):
+            changes, quiet = route_changes(world, tuple(range(1, n + 1)))
+            assert changes == 0, (seed, n)
+            total += quiet
+    assert total > 20
+
+
+# ---- determinism across processes --------------------------------------------------
+
+_CHILD = r"""
+import json, sys
+from shared.core.logsim import simulate
+from shared.core.planners import Planner
+from shared.core.worldgen import generate
+from shared.core.worldfile import load_world
+out = []
+for rooms, seed, n, together in json.loads(sys.argv[1]):
+    world = load_world("paper-office") if rooms == 0 else generate(
+        rooms, seed, robots=n, same_sector=together, back_door=0.2)
+    pl = Planner(world)
+    run = simulate(world, "event", planner="route")
+    out.append([[rec.input.digest(), pl.plan(rec.input).solution_digest] for rec in run.stages])
+print(json.dumps(out))
+"""
+
+CASES = [[0, 0, 3, False], [5, 3, 4, True], [16, 2, 8, True], [16, 5, 4, False]]
+
+
+def _child(hashseed: str) -> list:
+    env = dict(os.environ, PYTHONHASHSEED=hashseed, PYTHONPATH=str(ROOT))
+    out = subprocess.run([sys.executable, "-c", _CHILD, json.dumps(CASES)], env=env,
+                         capture_output=True, text=True, timeout=600, check=True)
+    return json.loads(out.stdout)
+
+
+@pytest.mark.timeout(600)
+def test_replicas_in_two_processes_agree_on_every_digest_of_whole_runs():
+    a, b = _child("0"), _child("4242")
+    assert len(a) == len(CASES)
+    assert a == b
+    assert all(len(run) > 3 for run in a)
+
+
+# Solution digests of the first stages of bundled and generated worlds under `route`
+# (input digest[:16], solution digest[:16]). A change here changes every replica's
+# answer: regenerate only for an intended change of the planner.
+GOLDEN = {
+    "paper-office": [
+        ["96f461a10cc10caa", "38856104318fb487"],
+        ["408e3ca028df4755", "5bb27913273ec685"],
+        ["6513eb988dbbba98", "5c28a6768991c21e"],
+        ["e0542dbe3ff68a1a", "53f775068e969d52"],
+        ["9e95ebada9ea6b91", "487667949187a291"],
+    ],
+    "gen-16-2-8-together": [
+        ["e96347c875d19602", "16c0871c058187a8"],
+        ["8391f98a9ff38b5f", "fea154da9c052fca"],
+        ["b9f5bdd2229d94d3", "569ca569d5e60b8e"],
+        ["9c9adda4f992e4ec", "f0d1c19b6f497454"],
+        ["bf0546749558f4c0", "0077eb9c89e0511e"],
+    ],
+    "gen-16-5-4-spread": [
+        ["496e47501ef23a60", "d0dbf84a85e023e8"],
+        ["5ed37f72f164b40b", "c3df2e2e1e44cf37"],
+        ["f76ff6d3d01d8d2a", "b2f5ee6fa29ee304"],
+        ["bb80387229134115", "8a22c42d7713e6ee"],
+        ["38df1fe9a334f750", "30ec0dd56e67187d"],
+    ],
+}
+
+
+def _golden_worlds():
+    return {"paper-office": load_world("paper-office"),
+            "gen-16-2-8-together": generate(16, 2, robots=8, same_sector=True, back_door=0.2),
+            "gen-16-5-4-spread": generate(16, 5, robots=4, back_door=0.2)}
+
+
+def golden_digests() -> dict[str, list[list[str]]]:
+    out = {}
+    for name, world in _golden_worlds().items():
+        run = simulate(world, "event", planner="route", max_stages=5)
+        pl = Planner(world)
+        out[name] = [[rec.input.digest()[:16], pl.plan(rec.input).solution_digest[:16]]
+                     for rec in run.stages[:5]]
+    return out
+
+
+def test_golden_digests_of_the_first_stages():
+    assert golden_digests() == GOLDEN
+
+
+@pytest.mark.parametrize("together", [False, True], ids=["spread", "together"])
+def test_lower_bounds_never_exceed_the_optimum(together):
+    from shared.core.planners.bounds import lower_bound
+
+    for seed in range(1, 7):
+        world = generate(5, seed, robots=8, same_sector=together, back_door=0.2)
+        m = Planner(world).model()
+        for n in (1, 2, 4, 8):
+            starts = [r for r in world.robots if r.id <= n]
+            verts = [m.index[r.sector] for r in starts]
+            un = frozenset(m.goal) - set(verts)
+            best = optimal_makespan(m, verts, [r.position for r in starts], un)
+            b = lower_bound(m, verts, [r.position for r in starts], un, time_limit=20)
+            assert 0 < b.value <= best + 1e-9, (seed, n, b, best)
+            assert max(b.far, b.per_robot, b.pigeon, b.relaxed or 0) - 1e-5 <= best + 1e-9
