@@ -208,6 +208,11 @@ class Agent:
         """Act on the pending stage: switch operator unless the action carries on."""
         _, nxt = self.pending
         self.pending = None
+        if self.stale is not None and nxt.sid <= self.stale:
+            # the stage that went stale was still pending (planned just before a freeze):
+            # hold it, still; check_stale acts on it only if no newer stage comes
+            self.held = nxt
+            return
         h = self.held
         carried = (nxt.action == h.action and nxt.vertex == h.vertex and not h.reported
                    and not self._restart_op)
@@ -424,20 +429,19 @@ class _Loop:
     def step(self) -> None:
         agent = self.agent
         self.inbox.wait(0.05)
-        now = time.monotonic()
-        self._check_frozen(now)
-        agent.check_stale(now)
+        self._check_frozen()
+        agent.check_stale(time.monotonic())
         stages: list[bytes] = []
         for kind, sample in self.inbox.drain():
             self._take(kind, sample, stages)
         if stages:
             _newest_stage(agent, stages)
-        self._check_frozen(time.monotonic())  # also mid-iteration, before acting
+        self._check_frozen()  # also mid-iteration, before acting
         if self.waiting is not None:
             self._answer()
 
-    def _check_frozen(self, now: float) -> None:
-        frozen = self.watch.frozen(now)
+    def _check_frozen(self) -> None:
+        frozen = self.watch.frozen()
         if frozen:
             self.agent.mark_stale(f"process frozen {frozen:.1f} s")
             self.waiting, self.withheld = None, False
@@ -516,25 +520,33 @@ def _newest_stage(agent: Agent, payloads: list[bytes]) -> None:
 
 class _Watch:
     """A heartbeat thread that notices the whole process was frozen (all threads stop
-    on SIGSTOP, so the beat has a gap): `frozen(now)` returns the gap once, else 0."""
+    on SIGSTOP, so the beat has a gap): `frozen()` returns the gap once, else 0.
+
+    On SIGCONT both threads wake at once; the lock makes the beat thread's update and
+    the loop's read one step each, so the gap is neither lost nor reported twice."""
 
     def __init__(self, limit: float, stop: threading.Event, period: float = 0.02):
         self.limit, self.period, self.stop = limit, period, stop
         self.beat = time.monotonic()
         self.gap = 0.0
+        self._lock = threading.Lock()
         threading.Thread(target=self._run, name="agent-watch", daemon=True).start()
 
     def _run(self) -> None:
         while not self.stop.wait(self.period):
+            self._tick()
+
+    def _tick(self) -> None:
+        """Take a beat; keep the gap since the last one when it exceeds the limit."""
+        with self._lock:
             now = time.monotonic()
-            if now - self.beat > self.limit:
-                self.gap = max(self.gap, now - self.beat)
+            gap = now - self.beat
             self.beat = now
+            if gap > self.limit:
+                self.gap = max(self.gap, gap)
 
-    def frozen(self, now: float) -> float:
-        gap, self.gap = self.gap, 0.0
-        if now - self.beat > self.limit:  # the beat has not run since before a freeze
-            gap = max(gap, now - self.beat)
-            self.beat = now
+    def frozen(self) -> float:
+        self._tick()  # the beat thread may not have run since the freeze yet
+        with self._lock:
+            gap, self.gap = self.gap, 0.0
         return gap
-

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import os
 import queue
+import random
 import signal
 import socket
 import subprocess
@@ -46,17 +47,40 @@ def python_cmd(*args: str) -> list[str]:
 
 
 def free_ports(n: int) -> list[int]:
-    """n distinct free TCP ports on 127.0.0.1 (held open together while chosen)."""
-    socks = []
+    """n distinct free TCP ports on 127.0.0.1 (held open together while chosen).
+
+    Drawn below the kernel's ephemeral range when there is room: a port from that range
+    (what binding port 0 gives) can be taken by any process's outgoing connection between
+    being chosen here and being listened on, which failed a test's listener now and then."""
+    low, high = _below_ephemeral()
+    rng = random.Random()  # seeded from the OS: concurrent test runs draw apart
+    socks: list[socket.socket] = []
     try:
-        for _ in range(n):
+        for _ in range(50 * n):
+            if len(socks) == n:
+                break
             s = socket.socket()
-            s.bind(("127.0.0.1", 0))
+            try:
+                s.bind(("127.0.0.1", rng.randrange(low, high) if high > low else 0))
+            except OSError:  # in use (or in TIME_WAIT): draw again
+                s.close()
+                continue
             socks.append(s)
+        if len(socks) < n:
+            raise OSError(f"no {n} free TCP ports on 127.0.0.1 in {low}-{high}")
         return [s.getsockname()[1] for s in socks]
     finally:
         for s in socks:
             s.close()
+
+
+def _below_ephemeral() -> tuple[int, int]:
+    """Ports from 10000 up to the start of the ephemeral range (empty: use port 0)."""
+    try:
+        first = int(Path("/proc/sys/net/ipv4/ip_local_port_range").read_text().split()[0])
+    except (OSError, ValueError, IndexError):
+        return (0, 0)
+    return (10000, first) if first - 10000 >= 1000 else (0, 0)
 
 
 @dataclass

@@ -258,7 +258,11 @@ class Team:
         return f"tcp/127.0.0.1:{port}"
 
     def _open_observer(self) -> None:
-        eps = tuple(self._ep(p.port) for p in self._procs.values())
+        # agents dial the observer, it does not dial them: with links dialled both ways, a
+        # link whose lease expired on one side only (a SIGSTOPped agent) is re-added to the
+        # stale transport when the agent comes back, and the observer never hears from it
+        # again (eclipse-zenoh/zenoh#2806)
+        eps = tuple(self._ep(p.port) for p in self._procs.values() if p.role != "agent")
         z = ZenohArgs(team=self.team, listen=(self._ep(self._obs_port),), connect=eps,
                       lease_ms=self.lease_ms or 2000)
         self.session = open_session(z)

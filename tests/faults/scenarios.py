@@ -11,7 +11,7 @@ from pathlib import Path
 
 from shared.wire.stagelog import replay
 from shared.wire import keys
-from shared.wire.messages import Cmd, Control, DecodeError, Status, decode, encode
+from shared.wire.messages import Cmd, Control, DecodeError, Scan, Status, decode, encode
 from tests.faults.harness import Team, monotonic_visited
 
 # when to kill: (kind, robot or reason, text the line starts with / contains)
@@ -87,6 +87,7 @@ def agent_hung(tmp: Path, hang_s: float = 2.5, lease_ms: int = 1000) -> dict:
 
         team.subscribe(keys.status(team.team, 2), sink("status", Status))
         team.subscribe(keys.cmd(team.team, 2), sink("cmd", Cmd))
+        team.subscribe(keys.scan(team.team, 2), sink("scan", Scan))
         team.wait_line("agent", 2, lambda t: t.startswith("ACT") and "FD(" in t)
         held = team.agent_state(2)
         t_stop = team.signal("agent", 2, signal.SIGSTOP)
@@ -104,6 +105,13 @@ def agent_hung(tmp: Path, hang_s: float = 2.5, lease_ms: int = 1000) -> dict:
         _finish(team, out)
         with lock:
             after = [x for x in seen if x[0] > t_cont]
+            out["trace"] = [(round(t - t_stop, 3), k, getattr(m, "tick", None),
+                             getattr(m, "epoch", None), getattr(m, "stage", None),
+                             getattr(m, "vel", None)) for t, k, m in seen
+                            if t > t_stop - 0.3 and (k != "scan" or t > t_cont - 0.1)][:80]
+        out["leave_tick"] = leave.tick
+        out["trace"] += [(round(ln.t - t_stop, 3), ln.text)
+                         for ln in team.agent_lines(2, after=t_stop - 0.5)][:400]
         statuses = [m for _, k, m in after if k == "status"]
         out["first_status_sid"] = (statuses[0].epoch, statuses[0].stage) if statuses else None
         out["status_sids_after"] = [(m.epoch, m.stage) for m in statuses]

@@ -45,7 +45,12 @@ def test_agent_hung_is_dropped_within_the_lease_and_rejoins_on_a_new_stage(tmp_p
     print(f"\nhang: dropped {r['detect_s'] * 1000:.0f} ms after SIGSTOP (lease 1000 ms), "
           f"rejoined {r['rejoin_s'] * 1000:.0f} ms after SIGCONT at {r['join_sid']}; "
           f"{r['stale_line']}")
-    check_agent_hung(r)
+    try:
+        check_agent_hung(r)
+    except AssertionError:
+        print("TRACE (leave tick, then agent 2's messages and lines, s after SIGSTOP)",
+              r["leave_tick"], *r["trace"], sep="\n")
+        raise
 
 
 def check_agent_hung(r: dict) -> None:
