@@ -28,7 +28,8 @@ from shared.core.model import INF
 from shared.core.planners import DONE, UNREACHABLE, Planner, PlanError
 from shared.core.quant import qpos
 from shared.core.stage import StageInput
-from shared.wire.transport import DEFAULT_LEASE_MS, Inbox, ZenohArgs, open_session
+from shared.wire.runtime import team_session
+from shared.wire.transport import DEFAULT_LEASE_MS, Inbox, ZenohArgs
 from shared.core.world import Point, World
 
 __all__ = ["AgentConfig", "Agent", "run_agent"]
@@ -370,7 +371,7 @@ class Agent:
 def run_agent(cfg: AgentConfig, world: World, stop: threading.Event) -> int:
     """Run until `stop` is set or the coordinator ends the run; return the exit status."""
     inbox = Inbox()
-    with open_session(cfg.zenoh) as session:
+    with team_session(cfg.zenoh, "agent", cfg.robot) as session:
         agent = Agent(cfg, world, session)
         token = _declare(session, agent, cfg, inbox)
         from shared.wire.runtime import announce_ready

@@ -26,8 +26,8 @@ from shared.wire.stagelog import StageLog
 from coordinator.state import SENDER, CoordinatorState, NewStage, Report, RunEnd
 from shared.wire import keys
 from shared.wire.messages import DecodeError, DropCounter, Event, Pose, Stage, Status, decode, encode
-from shared.wire.runtime import announce_ready
-from shared.wire.transport import Inbox, ZenohArgs, open_session
+from shared.wire.runtime import announce_ready, team_session
+from shared.wire.transport import Inbox, ZenohArgs
 from shared.core.world import World
 
 __all__ = ["CoordinatorConfig", "Coordinator", "run"]
@@ -100,7 +100,7 @@ class Coordinator:
 
         t = self.team
         try:
-            with open_session(self.cfg.zenoh) as s:
+            with team_session(self.cfg.zenoh, "coordinator") as s:
                 pub_kw = dict(express=True, reliability=zenoh.Reliability.RELIABLE,
                               congestion_control=zenoh.CongestionControl.BLOCK,
                               encoding="application/msgpack")

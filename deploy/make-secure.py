@@ -12,7 +12,7 @@ DIR gets (JSON, which is JSON5):
     worldsim.json5 coordinator.json5 agent-<id>.json5 operator.json5 observer.json5
                        mode client, connect to the router, that role's credentials
 The ACL lets, on nashteam/<team>/...:
-    worldsim     publish world/**, serve world/state, token alive/worldsim
+    worldsim     publish world/**, serve world/state, token alive/worldsim (and proto/*/worldsim)
     coordinator  publish stage and end, serve state, token alive/coordinator
     agent <id>   publish agent/<id>/** and world/robot/<id>/cmd, serve agent/<id>/state,
                  token alive/agent/<id>
@@ -55,10 +55,10 @@ def access_control(team: str, robots: list[str]) -> dict:
         _rule("team-read", "ingress", READ_MESSAGES, [f"{root}/**"]),
         _rule("worldsim-write", "ingress", ["put", "delete"], [f"{root}/world/**"]),
         _rule("worldsim-serve", "ingress", ["declare_queryable", "reply"], [f"{root}/world/state"]),
-        _rule("worldsim-token", "ingress", ["liveliness_token"], [f"{root}/alive/worldsim", f"{root}/alive/worldsim/*"]),
+        _rule("worldsim-token", "ingress", ["liveliness_token"], [f"{root}/alive/worldsim", f"{root}/alive/worldsim/*", f"{root}/proto/*/worldsim"]),
         _rule("coordinator-write", "ingress", ["put", "delete"], [f"{root}/stage", f"{root}/end"]),
         _rule("coordinator-serve", "ingress", ["declare_queryable", "reply"], [f"{root}/state"]),
-        _rule("coordinator-token", "ingress", ["liveliness_token"], [f"{root}/alive/coordinator", f"{root}/alive/coordinator/*"]),
+        _rule("coordinator-token", "ingress", ["liveliness_token"], [f"{root}/alive/coordinator", f"{root}/alive/coordinator/*", f"{root}/proto/*/coordinator"]),
         _rule("operator-write", "ingress", ["put"], [f"{root}/world/control/**"]),
     ]
     subjects = [{"id": role, "usernames": [role]}
@@ -80,7 +80,7 @@ def access_control(team: str, robots: list[str]) -> dict:
                   [f"{root}/agent/{r}/**", f"{root}/world/robot/{r}/cmd"]),
             _rule(f"agent-{r}-serve", "ingress", ["declare_queryable", "reply"],
                   [f"{root}/agent/{r}/state"]),
-            _rule(f"agent-{r}-token", "ingress", ["liveliness_token"], [f"{root}/alive/agent/{r}", f"{root}/alive/agent/{r}/*"]),
+            _rule(f"agent-{r}-token", "ingress", ["liveliness_token"], [f"{root}/alive/agent/{r}", f"{root}/alive/agent/{r}/*", f"{root}/proto/*/agent/{r}"]),
         ]
         subjects.append({"id": f"agent-{r}", "usernames": [f"agent-{r}"]})
         policies.append({"id": f"agent-{r}", "subjects": [f"agent-{r}"],

@@ -34,8 +34,8 @@ from zenoh.handlers import FifoChannel, RingChannel
 from shared.wire import keys
 from shared.wire.auth import Keyring, Tokens, agent_role
 from shared.wire.messages import Cmd, Control, DecodeError, DoorState, End, decode, encode
-from shared.wire.runtime import announce_ready
-from shared.wire.transport import ZenohArgs, open_session
+from shared.wire.runtime import announce_ready, team_session
+from shared.wire.transport import ZenohArgs
 from shared.core.world import World
 from worldsim.engine import SENDER, Engine, EngineConfig
 
@@ -266,7 +266,7 @@ class _Process:
 
 def run_sim(world: World, cfg: SimConfig, stop: threading.Event) -> int:
     """Run worldsim until `stop` is set (or `duration` is simulated); return 0."""
-    with open_session(cfg.zenoh) as session:
+    with team_session(cfg.zenoh, "worldsim") as session:
         proc = _Process(world, cfg, session)
         try:
             e = proc.engine

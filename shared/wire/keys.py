@@ -103,6 +103,24 @@ def alive(team: str, role: str, ident: int | str | None = None, proof: str | Non
     return key if proof is None else f"{key}/{check_id(proof, 'proof')}"
 
 
+def protocol(team: str, version: str, role: str, ident: int | str | None = None) -> str:
+    """The liveliness token that says which protocol a member speaks (runtime.team_session)."""
+    base = f"{team_root(team)}/proto/{check_id(version, 'version')}/{check_id(role, 'role')}"
+    return base if ident is None else f"{base}/{check_id(ident, 'id')}"
+
+
+def all_protocols(team: str) -> str:
+    return f"{team_root(team)}/proto/**"
+
+
+def parse_protocol(key: str) -> tuple[str, str] | None:
+    """(version, member) of a protocol token nashteam/<team>/proto/<version>/<role>[/<id>]."""
+    parts = str(key).split("/")
+    if len(parts) < 5 or parts[0] != ROOT or parts[2] != "proto":
+        return None
+    return parts[3], "-".join(parts[4:])
+
+
 def all_status(team: str) -> str:
     return f"{team_root(team)}/agent/*/status"
 

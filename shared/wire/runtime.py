@@ -8,10 +8,13 @@ import signal
 import sys
 import threading
 import time
+from contextlib import contextmanager
 
+from shared.errors import UsageError
 from shared.wire.supervise import PARENT_ENV, PDEATHSIG_ENV, READY
 
-__all__ = ["stop_event", "announce_ready", "bind_to_parent"]
+__all__ = ["stop_event", "announce_ready", "bind_to_parent", "team_session", "protocol_version",
+           "ProtocolMismatch"]
 
 _PR_SET_PDEATHSIG = 1
 _WATCH_S = 0.2  # how often the parent watch looks at the parent pid
@@ -93,3 +96,43 @@ def announce_ready(role: str, **info) -> None:
     extra = " ".join(f"{k}={v}" for k, v in info.items())
     print(f"{READY} {role} {extra}".rstrip(), flush=True)
     sys.stdout.flush()
+
+
+def protocol_version() -> str:
+    """What a member speaks: the message schema and the authentication protocol."""
+    from shared.wire.auth import PROTOCOL
+    from shared.wire.messages import SCHEMA
+
+    return f"s{SCHEMA}a{PROTOCOL}"
+
+
+class ProtocolMismatch(UsageError):
+    """Members of the team already running speak another protocol version."""
+
+
+@contextmanager
+def team_session(z, role: str, ident: int | None = None):
+    """A Zenoh session (shared.wire.transport.open_session) of a team member that first
+    checks the protocol the members already there speak: if any speaks another version it
+    refuses to join (ProtocolMismatch: one line, exit 2) instead of talking past them; else
+    it declares its own version's token, for the members that come after it."""
+    from shared.wire import keys
+    from shared.wire.transport import open_session
+
+    with open_session(z) as session:
+        others = sorted({keys.parse_protocol(str(r.ok.key_expr))
+                         for r in session.liveliness().get(keys.all_protocols(z.team),
+                                                           timeout=2.0) if r.ok} - {None})
+        mine = protocol_version()
+        foreign = [(v, who) for v, who in others if v != mine]
+        if foreign:
+            v, who = foreign[0]
+            raise ProtocolMismatch(
+                f"refusing to join team {z.team!r}: {who} there speaks protocol {v}, this "
+                f"nashteam speaks {mine}; run one nashteam version on every process")
+        token = session.liveliness().declare_token(
+            keys.protocol(z.team, mine, role, ident))
+        try:
+            yield session
+        finally:
+            token.undeclare()
