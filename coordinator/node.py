@@ -96,7 +96,6 @@ class Coordinator:
 
     def run(self) -> int:
         import zenoh
-        from zenoh.handlers import FifoChannel
 
         t = self.team
         try:
@@ -106,9 +105,11 @@ class Coordinator:
                               encoding="application/msgpack")
                 self._stage_pub = s.declare_publisher(keys.stage(t), **pub_kw)
                 self._end_pub = s.declare_publisher(keys.end(t), **pub_kw)
-                alive = s.liveliness().declare_subscriber(keys.all_alive(t), FifoChannel(1024),
-                                                          history=True)
-                # bounded inboxes: a flood drops the oldest samples, counted (drops)
+                # bounded inboxes: a flood drops the oldest samples, counted (drops); a
+                # zenoh FifoChannel would block Zenoh's own threads when full instead
+                alive = Inbox(1024, self.drops)
+                s.liveliness().declare_subscriber(keys.all_alive(t), alive.sink("alive"),
+                                                  history=True)
                 poses = Inbox(4096, self.drops)
                 s.declare_subscriber(keys.all_poses(t), poses.sink("pose"))
                 # events decide the next stage: they wake the loop at once
@@ -116,7 +117,8 @@ class Coordinator:
                 s.declare_subscriber(keys.all_events(t), events.sink("event"))
                 statuses = Inbox(1024, self.drops)
                 s.declare_subscriber(keys.all_status(t), statuses.sink("status"))
-                queries = s.declare_queryable(keys.state(t), FifoChannel(64))
+                queries = Inbox(64, self.drops)
+                s.declare_queryable(keys.state(t), queries.sink("query"))
                 token = s.liveliness().declare_token(keys.alive(t, SENDER))
                 self._session = s
                 self._pending: dict[int, tuple[object, float]] = {}

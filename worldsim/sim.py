@@ -29,13 +29,12 @@ from dataclasses import dataclass, field
 
 import msgpack
 import zenoh
-from zenoh.handlers import FifoChannel, RingChannel
 
 from shared.wire import keys
 from shared.wire.auth import Keyring, Tokens, agent_role
 from shared.wire.messages import Cmd, Control, DecodeError, DoorState, End, decode, encode
 from shared.wire.runtime import announce_ready, team_session
-from shared.wire.transport import ZenohArgs
+from shared.wire.transport import Inbox, ZenohArgs
 from shared.core.world import World
 from worldsim.engine import SENDER, Engine, EngineConfig
 
@@ -76,18 +75,24 @@ class _Process:
                          for r in self.engine.robot_ids}
         self.door_pub = {d.id: session.declare_publisher(keys.door(self.team, d.id), **bp)
                          for d in world.doors}
-        self.cmds = session.declare_subscriber(keys.all_cmds(self.team), RingChannel(4096))
-        self.controls = session.declare_subscriber(keys.all_control(self.team), FifoChannel(256))
-        self.ends = session.declare_subscriber(keys.end(self.team), FifoChannel(16))
-        self.alive_sub = session.liveliness().declare_subscriber(
-            keys.all_alive(self.team), FifoChannel(256), history=True)
-        self.queries = session.declare_queryable(keys.world_state(self.team), FifoChannel(64))
+        # bounded inboxes: a flood drops the oldest samples, counted (drops); a zenoh
+        # FifoChannel would block Zenoh's own threads when full, a RingChannel not count
+        d = self.engine.drops
+        self.cmds, self.controls, self.ends = Inbox(4096, d), Inbox(256, d), Inbox(16, d)
+        self.alive_in, self.queries = Inbox(256, d), Inbox(64, d)
+        self._subs = [
+            session.declare_subscriber(keys.all_cmds(self.team), self.cmds.sink("cmd")),
+            session.declare_subscriber(keys.all_control(self.team), self.controls.sink("control")),
+            session.declare_subscriber(keys.end(self.team), self.ends.sink("end")),
+            session.liveliness().declare_subscriber(keys.all_alive(self.team),
+                                                    self.alive_in.sink("alive"), history=True),
+            session.declare_queryable(keys.world_state(self.team), self.queries.sink("query"))]
         bare = keys.alive(self.team, SENDER)
         self.token = session.liveliness().declare_token(
             keys.alive(self.team, SENDER, None, self.keys.token_proof(bare, ["coordinator"])))
 
     def close(self) -> None:
-        for ent in (self.token, self.queries, self.alive_sub, self.ends, self.controls, self.cmds,
+        for ent in (self.token, *self._subs,
                     *self.door_pub.values(), *self.scan_pub.values(), *self.pose_pub.values()):
             with contextlib.suppress(Exception):
                 ent.undeclare()
@@ -97,7 +102,7 @@ class _Process:
     def drain(self) -> None:
         """Take every pending liveliness change, control, cmd and query."""
         eng = self.engine
-        while (s := self.alive_sub.try_recv()) is not None:
+        while (s := self.alive_in.try_recv()) is not None:
             who = keys.parse_alive_proof(str(s.key_expr))
             if who is None or who[0] != "agent" or who[1] is None or not who[1].isdigit():
                 continue
