@@ -79,6 +79,9 @@ class Coordinator:
         self._end_readers = self._stage_readers + ["worldsim"]
         self._tokens = {"agent": Tokens(), "worldsim": Tokens()}
         self.run_info = _Run()
+        self._queried: set[int] = set()  # whom the restart recovery asked (_WORLD: worldsim)
+        self._claims: dict[int, list[str]] = {}  # agents' visited sets, not merged yet
+        self._entered: set[str] | None = None  # sectors worldsim saw entered, once it answers
         self.log = StageLog(cfg.log)
         rp = self.log.replayed
         for w in rp.warnings:
@@ -122,7 +125,6 @@ class Coordinator:
                 token = s.liveliness().declare_token(keys.alive(t, SENDER))
                 self._session = s
                 self._pending: dict[int, tuple[object, float]] = {}
-                self._queried: set[int] = set()
                 self.state.release()  # held again while recovery queries are out
                 announce_ready("coordinator", team=t, epoch=self.state.epoch,
                                next_stage=self.state.next_stage, restart=int(self.restart),
@@ -267,9 +269,13 @@ class Coordinator:
         try:
             d = msgpack.unpackb(ok.payload.to_bytes(), raw=False)
             e, n = d["epoch"], d["stage"]
+            entered = d.get("entered", [])
+            if not isinstance(entered, list):
+                raise TypeError("entered")
         except Exception:
             self.drops.drop("world_state_decode")
             return
+        self._entered = {x for x in entered if isinstance(x, str)}
         if _count(e) and _count(n) and self.state.adopt_epoch(e, n):
             self.restart = True
             self.out(f"EPOCH {self.state.epoch}: the team acts on stage {e}.{n}, "
@@ -299,6 +305,7 @@ class Coordinator:
             if now > deadline:
                 del self._pending[r]
         if not self._pending:
+            self._merge_claims(now)
             self.state.release()
             if not self.state.restart:
                 return busy
@@ -328,7 +335,21 @@ class Coordinator:
         if _count(e) and _count(n) and self.state.adopt_epoch(e, n):
             self.out(f"EPOCH {self.state.epoch}: agent {r} holds stage {e}.{n}, "
                      f"which the stage log does not have")
-        self._emit(self.state.merge_visited(visited, now))
+        self._claims[r] = self.run_info.agent_replies[r]["visited"]
+
+    def _merge_claims(self, now: float) -> None:
+        """Union the agents' visited sets into ours once the recovery queries are over:
+        a claimed sector only where worldsim saw a robot enter it (claims without
+        evidence are dropped and counted); claims as they are where no worldsim answered
+        (robots whose only pose source is themselves: docs/protocol.md)."""
+        if _WORLD not in self._queried:  # worldsim's answer is still to come
+            return
+        for r, claimed in sorted(self._claims.items()):
+            ok = [x for x in claimed if self._entered is None or x in self._entered]
+            for _ in range(len(claimed) - len(ok)):
+                self.drops.drop("visited_unconfirmed")
+            self._emit(self.state.merge_visited(ok, now))
+        self._claims.clear()
 
     # ---- outputs ------------------------------------------------------------
 

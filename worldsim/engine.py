@@ -69,6 +69,9 @@ class Engine:
     substeps: int = field(init=False)
     ended: str = ""  # the run's end status once the coordinator's End was seen (latched)
     ended_at: tuple[int, int] = (0, 0)  # its (epoch, stage): a cmd of a later stage unlatches
+    # every sector a robot was localised in since this simulation began: the evidence a
+    # restarted coordinator checks the agents' visited sets against
+    entered: set = field(default_factory=set)
 
     def __post_init__(self) -> None:
         c = self.cfg
@@ -99,6 +102,11 @@ class Engine:
             x, y = pw.free_spot(p[0], p[1], sector)
             pw.add_robot(rid, x, y, 0.0)
             self.robots[rid] = _RobotState(rid, self.model.localise((x, y)))
+            self._enter(self.robots[rid].vertex)
+
+    def _enter(self, v: int | None) -> None:
+        if v is not None and not self.model.is_door(v):
+            self.entered.add(self.model.ids[v])
 
     # ---- clock ----------------------------------------------------------------
 
@@ -166,6 +174,7 @@ class Engine:
             v = self.model.localise((x, y), st.vertex)
             if v is not None:
                 st.vertex = v
+                self._enter(v)
         return None
 
     # ---- doors ------------------------------------------------------------------
@@ -208,4 +217,4 @@ class Engine:
                 "tick_hz": self.cfg.tick_hz, "physics_hz": self.cfg.physics_hz,
                 "epoch": e, "stage": s, "ended": self.ended, "robots": robots, "doors": self.physics.doors,
                 "boxes": [list(b) for b in self.physics.boxes],
-                "drops": self.drops.snapshot()}
+                "entered": sorted(self.entered), "drops": self.drops.snapshot()}

@@ -458,3 +458,26 @@ def test_outsiders_ids_and_remembered_events_stay_bounded(world):
         s.on_event(_ev(1, 0, "done", "s1", -1) if k % 2 else
                    Event("1", 1, 0, k + 1, "done", "s1", 0, 0), 1.0, 1)
     assert len(s._seen_events) <= SEEN_MAX
+
+
+def test_a_restart_takes_the_agents_visited_claims_only_where_worldsim_saw_them(tmp_path):
+    """After a restart without its log, the agents' visited sets are claims: a sector
+    counts only where worldsim saw a robot enter it; the rest are dropped and counted."""
+    import threading
+
+    from coordinator.node import _WORLD, Coordinator, CoordinatorConfig
+    from shared.wire.transport import ZenohArgs
+
+    w = load_world("paper-office")
+    c = Coordinator(CoordinatorConfig(w, ZenohArgs(team="t"), tmp_path / "stages.log",
+                                      tmp_path / "summary.json"), threading.Event())
+    c.log.close()
+    g = sorted(w.goal)
+    c._claims = {1: [g[0], g[1]], 2: [g[2]]}
+    c._merge_claims(0.0)  # worldsim has not answered yet: nothing is taken
+    assert not c.state.visited & set(g[:3]) and c._claims
+    c._queried.add(_WORLD)
+    c._entered = {g[0], g[2]}
+    c._merge_claims(0.0)
+    assert set(g[:3]) & c.state.visited == {g[0], g[2]}
+    assert c.drops.snapshot().get("visited_unconfirmed") == 1 and not c._claims
