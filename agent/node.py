@@ -20,7 +20,7 @@ import zenoh
 from agent.controller import Controller
 from agent.parking import park_spots
 from shared.wire import keys
-from shared.wire.auth import Keyring
+from shared.wire.auth import Keyring, Tokens
 from shared.core.actions import WAIT, Action
 from shared.wire.messages import (Cmd, DecodeError, DropCounter, End, Event, Scan, Stage, Status,
                              decode, encode)
@@ -97,6 +97,7 @@ class Agent:
         self.odo = _Odometry()
         self.ended = False
         self.coordinator_alive = False
+        self._coordinator = Tokens()  # a restarted coordinator's token replaces the old one
         self.trapped = False  # nothing left to explore is reachable from this robot
         self.last_tick = 0
         # after a hang or a worldsim restart the held stage is stale: stand still until
@@ -275,6 +276,22 @@ class Agent:
         self._send_cmd(scan.tick, vel, omega)
         return True
 
+    def on_coordinator_token(self, key: str, put: bool) -> None:
+        """The coordinator's liveliness token came or went; one without the coordinator's
+        proof is forged (dropped, counted on its PUT) and keeps no dead coordinator alive."""
+        who = keys.parse_alive_proof(key)
+        if who is None or who[0] != "coordinator" or who[1] is not None or \
+                not self.keys.check_token(keys.alive(self.team, "coordinator"), who[2],
+                                          "coordinator"):
+            if put:
+                self.drops.drop("alive:forged")
+            return
+        if put:
+            self._coordinator.put("", key)
+        else:
+            self._coordinator.delete("", key)
+        self.coordinator_alive = "" in self._coordinator
+
     def answer_stopped(self, scan: Scan) -> None:
         self._send_cmd(scan.tick, 0.0, 0.0)
 
@@ -399,7 +416,7 @@ def _declare(session, agent: Agent, cfg: AgentConfig, inbox: Inbox):
     session.declare_subscriber(keys.scan(team, rid), inbox.sink(_SCAN))
     session.declare_subscriber(keys.stage(team), inbox.sink(_STAGE))
     session.declare_subscriber(keys.end(team), inbox.sink(_END))
-    session.liveliness().declare_subscriber(keys.alive(team, "coordinator"),
+    session.liveliness().declare_subscriber(keys.alive_any(team, "coordinator"),
                                             inbox.sink(_COORD), history=True)
     state_key = keys.agent_state(team, rid)
 
@@ -459,7 +476,7 @@ class _Loop:
         if stages:
             _newest_stage(agent, stages)
         if kind == _COORD:
-            agent.coordinator_alive = sample.kind == zenoh.SampleKind.PUT
+            agent.on_coordinator_token(str(sample.key_expr), sample.kind == zenoh.SampleKind.PUT)
         elif kind == _END:
             agent.handle_end(payload)
         else:

@@ -122,7 +122,9 @@ class Coordinator:
                 s.declare_subscriber(keys.all_status(t), statuses.sink("status"))
                 queries = Inbox(64, self.drops)
                 s.declare_queryable(keys.state(t), queries.sink("query"))
-                token = s.liveliness().declare_token(keys.alive(t, SENDER))
+                bare = keys.alive(t, SENDER)  # with a proof its readers check (auth)
+                token = s.liveliness().declare_token(keys.alive(
+                    t, SENDER, None, self.keys.token_proof(bare, self._stage_readers)))
                 self._session = s
                 self._pending: dict[int, tuple[object, float]] = {}
                 self.state.release()  # held again while recovery queries are out

@@ -190,11 +190,12 @@ def _missing(out: dict, alive: list[str], queried: list[str], ke, q_state, q_wor
     """Live processes (by their tokens) whose state the expression selects but that
     have not answered yet."""
     missing = []
+    roles = {who[0] for who in map(keys.parse_alive, alive) if who is not None}
     if "coordinator" in queried and "coordinator" not in out and \
-            keys.alive(team, "coordinator") in alive and ke.includes(q_state):
+            "coordinator" in roles and ke.includes(q_state):
         missing.append("coordinator")
     if "world" in queried and "world" not in out and \
-            keys.alive(team, "worldsim") in alive and ke.includes(q_world):
+            "worldsim" in roles and ke.includes(q_world):
         missing.append("world")
     if "agents" in queried:
         for tok in alive:

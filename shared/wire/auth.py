@@ -256,6 +256,9 @@ class Tokens:
         self._cur[ident] = key
         return new
 
+    def __contains__(self, ident: str) -> bool:
+        return ident in self._cur
+
     def delete(self, ident: str, key: str) -> bool:
         """A token vanished; True if it was the id's current one (the id is gone)."""
         if self._cur.get(ident) != key:

@@ -25,18 +25,20 @@ __all__ = [
     "agent_state", "state", "world_state", "pose", "scan", "cmd", "door", "control",
     "alive", "all_status", "all_events", "all_poses", "all_scans", "all_cmds", "all_doors",
     "all_control", "all_alive", "all_agent_states", "parse_robot", "parse_door", "parse_alive",
-    "parse_alive_proof", "Classifier",
+    "parse_alive_proof", "Classifier", "alive_any", "protocol", "all_protocols",
+    "parse_protocol",
 ]
 
 ROOT = "nashteam"
 ID_RE = re.compile(r"[a-z0-9_-]{1,64}")
+PROOF_RE = re.compile(r"[0-9a-f-]{1,4096}")  # a nonce and one tag per reader (auth)
 
 
 def check_id(x: str | int, what: str = "id") -> str:
     """A key chunk, validated: [a-z0-9_-]{1,64}."""
     s = str(x)
     if not ID_RE.fullmatch(s):
-        raise ValueError(f"{what} {s!r} is not made of [a-z0-9_-]")
+        raise ValueError(f"{what} {s!r} is not 1-64 of [a-z0-9_-]")
     return s
 
 
@@ -100,7 +102,14 @@ def alive(team: str, role: str, ident: int | str | None = None, proof: str | Non
     """A liveliness token's key; `proof` (a keyring's token proof) is its last chunk."""
     base = f"{team_root(team)}/alive/{check_id(role, 'role')}"
     key = base if ident is None else f"{base}/{check_id(ident, 'id')}"
-    return key if proof is None else f"{key}/{check_id(proof, 'proof')}"
+    if proof is not None and not PROOF_RE.fullmatch(proof):
+        raise ValueError(f"proof {proof!r} is not 1-4096 of [0-9a-f-]")
+    return key if proof is None else f"{key}/{proof}"
+
+
+def alive_any(team: str, role: str) -> str:
+    """The tokens of a role without an id, with or without a proof chunk."""
+    return f"{alive(team, role)}/**"
 
 
 def protocol(team: str, version: str, role: str, ident: int | str | None = None) -> str:

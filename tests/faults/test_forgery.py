@@ -192,10 +192,11 @@ def test_forgeries_against_the_default_run_are_dropped_and_counted(tmp_path):
             # the recording of the earlier run, attachments and all
             for k, p, a in earlier:
                 evil.put(k, p, attachment=a)
-            # liveliness: no proof, a wrong proof, a worldsim without one
+            # liveliness: no proof, a wrong proof, a worldsim and a coordinator without one
             toks = [evil.liveliness().declare_token(keys.alive(TEAM, "agent", 1)),
                     evil.liveliness().declare_token(keys.alive(TEAM, "agent", 2, "00-11-22")),
-                    evil.liveliness().declare_token(keys.alive(TEAM, "worldsim", None, "ab-cd"))]
+                    evil.liveliness().declare_token(keys.alive(TEAM, "worldsim", None, "ab-cd")),
+                    evil.liveliness().declare_token(keys.alive(TEAM, "coordinator"))]
             # a faulty robot 1 with its own key, its own events naming sectors it is not in,
             # sent while an operator holds the world still (so the stage stays current)
             op = Keyring.load(run.dir / "keys" / "operator.key")
@@ -243,6 +244,7 @@ def test_forgeries_against_the_default_run_are_dropped_and_counted(tmp_path):
     for r, d in agents.items():
         assert d.get("auth:end", 0) == 1 + n_rec["end"], (r, d)
         assert d.get("auth:stage", 0) == 1 + n_rec["stage"], (r, d)
+        assert d.get("alive:forged", 0) == 1, (r, d)  # the coordinator's token
 
 
 def _settled_stage(session, probe: _Probe, quiet: float = 0.6, timeout: float = 20.0) -> Stage:
