@@ -13,8 +13,6 @@ from dataclasses import dataclass
 from functools import cached_property
 
 import numpy as np
-from scipy.sparse import csr_matrix
-from scipy.sparse.csgraph import dijkstra
 
 from shared.core.actions import FD, GT, TD, WAIT, Action
 from shared.core.quant import q
@@ -24,6 +22,7 @@ __all__ = ["Model", "ENERGY_MODES", "INF", "TRIES"]
 
 ENERGY_MODES = ("physical", "graph")
 INF = -1  # marks "no path" in integer path tables
+_FAR = np.int64(1 << 61)  # "no path yet" in Floyd-Warshall: two of them still fit int64
 TRIES = 3  # an edge on which this many actions timed out is left out of the graph
 
 
@@ -119,18 +118,21 @@ class Model:
 
     @cached_property
     def dist(self) -> np.ndarray:
-        """All-pairs min-cost table (int64 nano-units, INF where no path)."""
-        if not self.edges:
-            d = np.full((self.n, self.n), INF, dtype=np.int64)
-            np.fill_diagonal(d, 0)
-            return d
-        rows, cols = zip(*self.edges)
-        w = [self.edges[e].weight for e in self.edges]
-        # weight 0 edges cannot be stored in a sparse graph; eq. (2) weights are > 0
-        g = csr_matrix((np.asarray(w, dtype=np.float64), (rows, cols)), shape=(self.n, self.n))
-        d = dijkstra(g, directed=True)
-        out = np.where(np.isinf(d), INF, d).astype(np.int64)
-        return out
+        """All-pairs min-cost table (int64 nano-units, INF where no path).
+
+        Floyd-Warshall in int64 (no scipy in an agent: issue 18): the weights are exact
+        integers, so the table equals scipy's float64 Dijkstra bit for bit (every sum
+        stays below 2**53; tests/unit/test_light.py checks it against scipy)."""
+        n = self.n
+        d = np.full((n, n), _FAR, dtype=np.int64)
+        np.fill_diagonal(d, 0)
+        for (i, j), e in self.edges.items():
+            if i != j:
+                d[i, j] = min(int(d[i, j]), e.weight)
+        for k in range(n):
+            np.minimum(d, d[:, k, None] + d[None, k, :], out=d)
+        d[d >= _FAR] = INF
+        return d
 
     def dmin(self, unexplored: frozenset[int], rows=None) -> np.ndarray:
         """D_min (eq. 11): cost to the nearest unexplored goal sector, for every vertex

@@ -11,9 +11,6 @@ from __future__ import annotations
 import itertools
 import math
 
-import numpy as np
-from scipy.optimize import linear_sum_assignment
-
 from shared.core.game import Profile, StageGame
 
 __all__ = ["solve_brute", "solve_exact", "solve_selfish", "SOLVERS", "SolverError"]
@@ -157,18 +154,17 @@ class _Exact:
         cols = sorted({s for i in rows for s in self.cand[i] if s not in taken})
         col_of = {s: c for c, s in enumerate(cols)}
         m, nc = len(rows), len(cols)
-        M = np.full((m, nc + m), np.inf)
+        M: list[list[int | None]] = [[None] * (nc + m) for _ in range(m)]
         pick: dict[tuple[int, int], int] = {}
         for r, i in enumerate(rows):
             for s, j in self.cand[i].items():
                 if s in col_of:
-                    M[r, col_of[s]] = self.K[i][j] - self.RW
+                    M[r][col_of[s]] = self.K[i][j] - self.RW
                     pick[(r, col_of[s])] = j
-            M[r, nc + r] = self.K[i][self.base[i]]
-        rr, cc = linear_sum_assignment(M)
+            M[r][nc + r] = self.K[i][self.base[i]]
         total = 0
         out = {}
-        for r, c in zip(rr, cc):
+        for r, c in enumerate(min_assignment(M)):
             i = rows[r]
             if c >= nc:
                 out[i] = self.base[i]
@@ -218,6 +214,49 @@ class _Exact:
                         raise SolverError("canonicalisation lost the optimum")
                 taken = taken_j
         return chosen
+
+
+def min_assignment(cost: list[list[int | None]]) -> list[int]:
+    """A minimum-cost assignment of every row to a distinct column (rows <= columns),
+    None marking a forbidden pair; the column of each row. Exact integer arithmetic
+    (the shortest-augmenting-path Hungarian method with potentials), so its total equals
+    scipy's linear_sum_assignment's on the same matrix (tests/unit/test_light.py); the
+    caller needs any one minimum, not scipy's. Assumes a complete assignment exists."""
+    n, m = len(cost), len(cost[0]) if cost else 0
+    u, v = [0] * (n + 1), [0] * (m + 1)
+    row_of = [0] * (m + 1)  # column j (1-based) -> its row (1-based), 0 if free
+    for i in range(1, n + 1):
+        row_of[0], j0 = i, 0
+        low, way, used = [None] * (m + 1), [0] * (m + 1), [False] * (m + 1)
+        while row_of[j0]:
+            used[j0] = True
+            i0, delta, j1 = row_of[j0], None, 0
+            row = cost[i0 - 1]
+            for j in range(1, m + 1):
+                if used[j] or row[j - 1] is None:
+                    continue
+                cur = row[j - 1] - u[i0] - v[j]
+                if low[j] is None or cur < low[j]:
+                    low[j], way[j] = cur, j0
+            for j in range(1, m + 1):
+                if not used[j] and low[j] is not None and (delta is None or low[j] < delta):
+                    delta, j1 = low[j], j
+            for j in range(m + 1):
+                if used[j]:
+                    u[row_of[j]] += delta
+                    v[j] -= delta
+                elif low[j] is not None:
+                    low[j] -= delta
+            j0 = j1
+        while j0:
+            j1 = way[j0]
+            row_of[j0] = row_of[j1]
+            j0 = j1
+    out = [0] * n
+    for j in range(1, m + 1):
+        if row_of[j]:
+            out[row_of[j] - 1] = j - 1
+    return out
 
 
 def solve_selfish(game: StageGame, max_rounds: int = 10_000) -> Profile:

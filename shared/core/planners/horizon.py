@@ -46,7 +46,6 @@ import itertools
 import math
 
 import numpy as np
-from scipy.optimize import linear_sum_assignment
 
 from shared.core.actions import Action
 from shared.core.game import Option, StageGame
@@ -158,6 +157,8 @@ class Lookahead:
                 if o.claim >= 0:
                     c = col[o.claim]
                     M[r, c] = min(M[r, c], o.cost - self.R)
+        from scipy.optimize import linear_sum_assignment  # here: agents may never need it
+
         rr, cc = linear_sum_assignment(M)
         total = 0
         for r, c in zip(rr, cc):  # exact integers again

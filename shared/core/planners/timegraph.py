@@ -44,8 +44,6 @@ from collections import OrderedDict
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.sparse import csr_matrix
-from scipy.sparse.csgraph import dijkstra
 
 from shared.core.actions import FD, Action
 from shared.core.model import Model
@@ -159,6 +157,9 @@ class TimeGraph:
                 rows.append(i)
                 cols.append(j)
                 w.append(wt)
+        from scipy.sparse import csr_matrix  # here: agents may never need it
+        from scipy.sparse.csgraph import dijkstra
+
         g = csr_matrix((np.asarray(w, dtype=np.float64), (rows, cols)), shape=(K, K))
         d = dijkstra(g, directed=True) if K else np.zeros((0, 0))
         big = np.iinfo(np.int64).max

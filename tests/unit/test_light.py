@@ -1,0 +1,106 @@
+"""Light agents (issue 18): the own routines that replace scipy in an agent return what
+scipy returns, and an agent's process does not import the heavy libraries."""
+
+import subprocess
+import sys
+
+import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from scipy.optimize import linear_sum_assignment
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import dijkstra
+
+from shared.core.model import INF, Model
+from shared.core.solvers import min_assignment
+from shared.core.worldgen import generate
+
+
+@st.composite
+def _graphs(draw):
+    n = draw(st.integers(1, 14))
+    pairs = st.tuples(st.integers(0, n - 1), st.integers(0, n - 1))
+    edges = draw(st.dictionaries(pairs, st.integers(1, 10**12), max_size=3 * n))
+    return n, {e: w for e, w in edges.items() if e[0] != e[1]}
+
+
+def _scipy_table(n, edges):
+    if not edges:
+        d = np.full((n, n), np.inf)
+        np.fill_diagonal(d, 0)
+    else:
+        rows, cols = zip(*edges)
+        g = csr_matrix((np.asarray(list(edges.values()), dtype=np.float64), (rows, cols)),
+                       shape=(n, n))
+        d = dijkstra(g, directed=True)
+    return np.where(np.isinf(d), INF, d).astype(np.int64)
+
+
+class _Edge:
+    def __init__(self, w):
+        self.weight = w
+
+
+@settings(max_examples=200, deadline=None)
+@given(_graphs())
+def test_all_pairs_table_equals_scipy_dijkstra(g):
+    n, edges = g
+    m = Model.__new__(Model)  # the table only needs n and edges
+    m.n, m.edges = n, {e: _Edge(w) for e, w in edges.items()}
+    got = Model.dist.func(m)
+    assert got.dtype == np.int64
+    assert np.array_equal(got, _scipy_table(n, edges))
+
+
+def test_all_pairs_table_of_generated_offices_equals_scipy():
+    for rooms, seed in ((6, 1), (20, 2), (40, 1)):
+        m = Model(generate(rooms=rooms, seed=seed, robots=3))
+        edges = {e: x.weight for e, x in m.edges.items()}
+        assert (m.dist == INF).any() or m.n > 0
+        assert np.array_equal(m.dist, _scipy_table(m.n, edges))
+
+
+@st.composite
+def _matrices(draw):
+    rows = draw(st.integers(1, 7))
+    cols = draw(st.integers(rows, rows + 6))
+    cell = st.one_of(st.none(), st.integers(-10**14, 10**14))
+    m = [[draw(cell) for _ in range(cols)] for _ in range(rows)]
+    for r in range(rows):  # a private column per row, as the exact solver builds them
+        m[r][cols - rows + r] = draw(st.integers(-10**14, 10**14))
+    return m
+
+
+@settings(max_examples=300, deadline=None)
+@given(_matrices())
+def test_min_assignment_total_equals_scipy(m):
+    got = min_assignment(m)
+    assert len(set(got)) == len(got)  # distinct columns
+    assert all(m[r][c] is not None for r, c in enumerate(got))
+    a = np.array([[np.inf if x is None else float(x) for x in row] for row in m])
+    rr, cc = linear_sum_assignment(a)
+    assert sum(m[r][c] for r, c in enumerate(got)) == sum(m[r][c] for r, c in zip(rr, cc))
+
+
+def _imported(code: str) -> set[str]:
+    out = subprocess.run([sys.executable, "-c", code + "\nimport sys\n"
+                          "print(' '.join(sorted({m.split('.')[0] for m in sys.modules})))"],
+                         capture_output=True, text=True, timeout=60, check=True)
+    return set(out.stdout.split())
+
+
+def test_agent_imports_no_scipy_until_a_planner_needs_it():
+    mods = _imported("import shared.cli, shared.commands.agent, agent.node")
+    assert "zenoh" in mods and "agent" in mods  # the check sees what was imported
+    assert not mods & {"scipy", "networkx", "matplotlib", "pandas"}
+
+
+def test_planning_a_stage_with_the_default_planner_imports_no_scipy():
+    mods = _imported(
+        "from shared.core.logsim import simulate\n"
+        "from shared.core.planners import Planner\n"
+        "from shared.core.worldgen import generate\n"
+        "w = generate(rooms=20, seed=3, robots=8)\n"
+        "r = simulate(w, 'event', Planner(w, bodies=True))\n"
+        "assert r.status == 'complete', r.status\n")
+    assert "numpy" in mods and "scipy" not in mods
