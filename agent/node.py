@@ -75,6 +75,27 @@ class _Odometry:
     energy: float = 0.0
 
 
+@dataclass
+class _Cpu:
+    """This process's CPU seconds in planned stages (main thread): decoding and checking
+    the stage, planning it (and parking), publishing the status (benchmarks/stage_latency.py)."""
+
+    stages: int = 0
+    decode: float = 0.0
+    plan: float = 0.0
+    publish: float = 0.0
+
+    def add(self, decode: float, plan: float, publish: float) -> None:
+        self.stages += 1
+        self.decode += decode
+        self.plan += plan
+        self.publish += publish
+
+    def snapshot(self) -> dict:
+        return {"stages": self.stages, "decode": self.decode, "plan": self.plan,
+                "publish": self.publish}
+
+
 class Agent:
     """The agent's state machine; `handle_*` are called by the loop only."""
 
@@ -89,6 +110,7 @@ class Agent:
                                      progress_timeout=cfg.progress_timeout)
         self.session = session
         self.drops = DropCounter()
+        self.cpu = _Cpu()
         self.held = _Held()
         self.pending: tuple[int, _Held] | None = None  # (tick it was built at, plan)
         self.visited: set[str] = set()
@@ -115,6 +137,7 @@ class Agent:
     def handle_stage(self, payload: bytes) -> bool:
         """Plan a newer stage at once (the replica holds its new action); the controller
         switches at the first scan after the stage's tick (docs/protocol.md)."""
+        c0 = time.thread_time()
         try:
             msg = decode(payload, Stage)
             if msg.sender != "coordinator":
@@ -135,7 +158,8 @@ class Agent:
             return False
         self.visited |= set(stage.visited)
         me = next((m for m in stage.members if m.robot == self.robot), None)
-        t0 = time.perf_counter()
+        t0, c1 = time.perf_counter(), time.thread_time()
+        park = None
         if me is None:  # not a member of this stage: stand still
             nxt = _Held(stage, sid, WAIT, self.vertex if self.vertex is not None else 0, "W()")
         else:
@@ -148,13 +172,17 @@ class Agent:
             act = plan.action_of(self.robot) if plan.status not in (DONE, UNREACHABLE) else WAIT
             nxt = _Held(stage, sid, act, v, self.model.label(v, act), plan.solution_digest)
             acts = plan.actions if plan.status not in (DONE, UNREACHABLE) else (WAIT,) * len(plan.robots)
-            if act.is_wait:
-                nxt.park = park_spots(self.model, stage, acts).get(self.robot)
+            park = acts if act.is_wait else None
             nxt.bodies = tuple(b.position for b in stage.bodies)
             self._check_trapped(stage, me.vertex)
         nxt.plan_ms = (time.perf_counter() - t0) * 1000.0
         self.pending = (msg.tick, nxt)
-        self.publish_status(nxt)
+        c2 = time.thread_time()
+        self.publish_status(nxt)  # the new action is held: say so before parking
+        c3 = time.thread_time()
+        if park is not None:  # only needed at the next scan; only this robot's spot
+            nxt.park = park_spots(self.model, stage, park, only=self.robot).get(self.robot)
+        self.cpu.add(c1 - c0, c2 - c1 + time.thread_time() - c3, c3 - c2)
         if self.cfg.verbose:
             print(f"ACT stage={sid[0]}.{sid[1]} robot={self.robot} action={nxt.label} "
                   f"plan_ms={nxt.plan_ms:.3f}", flush=True)
@@ -359,7 +387,8 @@ class Agent:
 
     def snapshot(self) -> bytes:
         with self._lock:
-            return msgpack.packb({**self._snapshot, "drops": self.drops.snapshot()})
+            return msgpack.packb({**self._snapshot, "drops": self.drops.snapshot(),
+                                  "cpu": self.cpu.snapshot()})
 
 
 def run_agent(cfg: AgentConfig, world: World, stop: threading.Event) -> int:

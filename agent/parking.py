@@ -32,8 +32,12 @@ _STEP = 0.1  # m, the candidate lattice
 _WALL_WEIGHT = 1.0  # m of drive a spot 1 m further from the walls costs
 
 
-def park_spots(model: Model, stage: StageInput, actions: tuple[Action, ...]) -> dict[int, Point | None]:
-    """robot -> its parking spot (None: stay) for every member whose action is Wait."""
+def park_spots(model: Model, stage: StageInput, actions: tuple[Action, ...],
+               only: int | None = None) -> dict[int, Point | None]:
+    """robot -> its parking spot (None: stay) for every member whose action is Wait.
+
+    With `only` (a robot id), stop once that robot's spot is known: the spots of higher
+    ids that must move are left out (they never change a lower id's spot)."""
     r = model.world.params.robot_diameter / 2.0
     taken = [b.position for b in stage.bodies]
     taken += [m.position for m, a in zip(stage.members, actions) if not a.is_wait]
@@ -49,6 +53,8 @@ def park_spots(model: Model, stage: StageInput, actions: tuple[Action, ...]) -> 
         else:
             movers.append((m, v))
     for m, v in movers:  # in id order: a lower id's spot is taken for the higher ones
+        if only is not None and only in out:
+            break
         spot = _choose(model, v, m.position, r, taken)
         out[m.robot] = spot
         taken.append(spot if spot is not None else m.position)

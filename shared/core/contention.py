@@ -95,17 +95,16 @@ def share_doors(model: Model, stage: StageInput, verts, actions: tuple[Action, .
     returned unchanged.
     """
     acts = list(actions)
+    pos = [x.position for x in stage.members]
     for j, door in enumerate(model.doors):
         dv = model.n_sectors + j
         users = []  # (inside, drive, robot index, side it enters from or None)
         for i, (v, a) in enumerate(zip(verts, acts)):
-            p = stage.members[i].position
-            drive = math.hypot(p[0] - door.cx, p[1] - door.cy)
             if v == dv:
                 side = None if a.is_wait else _other_side(model, door, a.target)
-                users.append((0, drive, i, side))
+                users.append((0, math.hypot(pos[i][0] - door.cx, pos[i][1] - door.cy), i, side))
             elif not a.is_wait and a.target == dv:
-                users.append((1, drive, i, v))
+                users.append((1, math.hypot(pos[i][0] - door.cx, pos[i][1] - door.cy), i, v))
         if len(users) < 2:
             continue
         users.sort(key=lambda u: (u[0], q(u[1]), stage.members[u[2]].robot))

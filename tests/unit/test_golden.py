@@ -28,3 +28,22 @@ def test_same_decisions_as_recorded(case):
     for n, (a, b) in enumerate(zip(got["stages"], want["stages"]), 1):
         assert a == b, f"stage {n} differs"
     assert len(got["stages"]) == len(want["stages"])
+
+
+def test_an_agent_parking_only_its_own_robot_gets_the_same_spot():
+    from agent.parking import park_spots
+    from shared.core.planners import Planner
+    from tests.golden import world_of
+    from shared.core.logsim import simulate
+
+    world = world_of("gen-20-3-8")
+    p = Planner(world, bodies=True)
+    run = simulate(world, "event", p)
+    moved = 0
+    for rec in run.stages:
+        acts = p.plan(rec.input).actions
+        full = park_spots(p.model(), rec.input, acts)
+        for r in full:
+            assert park_spots(p.model(), rec.input, acts, only=r).get(r) == full[r]
+        moved += sum(v is not None for v in full.values())
+    assert moved > 0  # some waiting robots had to move to a spot

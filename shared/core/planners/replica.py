@@ -47,6 +47,7 @@ class Planner:
         self.bodies = bodies
         self._models: OrderedDict[tuple, Model] = OrderedDict()
         self._cache = cache
+        self._last: tuple[StageInput, Model] | None = None
 
     def model(self, beliefs: tuple[tuple[str, int], ...] = (),
               failures: tuple[tuple[str, str, int], ...] = ()) -> Model:
@@ -64,8 +65,14 @@ class Planner:
         return m
 
     def model_for(self, stage: StageInput) -> Model:
-        """The model a stage is planned in: its beliefs, bodies and learned failures."""
-        return self.model(stage.beliefs, edge_failures(self.world, stage, self.model()))
+        """The model a stage is planned in: its beliefs, bodies and learned failures
+        (the last stage's is kept: an agent asks for it again after planning)."""
+        last = self._last
+        if last is not None and last[0] is stage:
+            return last[1]
+        m = self.model(stage.beliefs, edge_failures(self.world, stage, self.model()))
+        self._last = (stage, m)
+        return m
 
     def game(self, stage: StageInput) -> tuple[Model, StageGame | None, frozenset[int]]:
         if stage.world != self.digest:
