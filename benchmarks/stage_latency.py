@@ -32,6 +32,7 @@ only); `distinct plans` counts the different joint actions the agents reported.
 from __future__ import annotations
 
 import argparse
+import os
 import random
 import statistics
 import subprocess
@@ -69,6 +70,7 @@ print(json.dumps(lat), flush=True)
 
 
 PLAIN_N = 1000  # puts per plain-latency row
+_TARGETS = {10: "p50 <= 4", 20: "p50 <= 8, p99 <= 15"}  # issue 18
 
 
 def _zenoh(router: str | None, listen: str | None = None) -> ZenohArgs:
@@ -127,6 +129,11 @@ class StageRun:
     unsigned_event: str = "-"  # an unsigned done event after the run: "accepted" or "dropped"
     co_drops: dict = field(default_factory=dict)  # the coordinator's drop counters, at the end
     agent_drops: dict = field(default_factory=dict)  # robot -> its drop counters (None: no reply)
+    # per agent, CPU ms per measured stage: decode / plan / publish (the agent's own
+    # counters), main thread, Zenoh's runtime threads, other threads (callbacks, watch)
+    agent_cpu: list[dict] = field(default_factory=list)
+    agent_hwm: list[float] = field(default_factory=list)  # each agent's VmHWM, MiB, at the end
+    co_cpu: float = 0.0  # the coordinator's CPU ms per measured stage, all its threads
 
 
 class _Listener:
@@ -238,14 +245,18 @@ def _start_team(sup: Supervisor, world_name: str, robots: list[int], router: str
         sup.get(f"agent-{r}").wait_ready(30)
 
 
-def _measure(heard: _Listener, fin: _Finisher, stages: int, out: StageRun) -> None:
-    """`stages` times: move every robot, publish the poses and one robot's done event,
-    wait for the new stage and every agent's status of it."""
-    robots = fin.robots
+def _warm_up(heard: _Listener, fin: _Finisher) -> None:
+    """Poses until the coordinator's first stage arrives."""
     deadline = time.monotonic() + 30
     while heard.current == (0, 0) and time.monotonic() < deadline:
         fin.poses()
         time.sleep(0.05)
+
+
+def _measure(heard: _Listener, fin: _Finisher, stages: int, out: StageRun) -> None:
+    """`stages` times: move every robot, publish the poses and one robot's done event,
+    wait for the new stage and every agent's status of it."""
+    robots = fin.robots
     for k in range(stages):
         heard.wait_all(robots, None, 5)
         sid = heard.current
@@ -264,6 +275,63 @@ def _measure(heard: _Listener, fin: _Finisher, stages: int, out: StageRun) -> No
                 out.co_timeouts += 1
     out.plans = heard.plans(robots)
     out.unauthentic = heard.unauthentic
+
+
+_TICK = os.sysconf("SC_CLK_TCK")
+_ZENOH_THREADS = ("rx-", "tx-", "app-", "net-", "acc-")  # Zenoh's runtime threads' names
+
+
+def _threads_cpu(pid: int) -> dict[str, float]:
+    """CPU seconds of a process's threads: main, Zenoh's runtimes, the others."""
+    out = {"main": 0.0, "zenoh": 0.0, "other": 0.0}
+    for tid in os.listdir(f"/proc/{pid}/task"):
+        try:
+            stat = Path(f"/proc/{pid}/task/{tid}/stat").read_text()
+        except OSError:
+            continue
+        name = stat[stat.index("(") + 1:stat.rindex(")")]
+        f = stat.rsplit(")", 1)[1].split()
+        cpu = (int(f[11]) + int(f[12])) / _TICK
+        key = ("main" if int(tid) == pid else
+               "zenoh" if name.startswith(_ZENOH_THREADS) else "other")
+        out[key] += cpu
+    return out
+
+
+def _hwm_mib(pid: int) -> float:
+    for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+        if line.startswith("VmHWM"):
+            return int(line.split()[1]) / 1024
+    return 0.0
+
+
+def _agent_counters(s, r: int) -> dict:
+    """An agent's own CPU counters (agent.node._Cpu) from its state reply."""
+    for ok in _replies(s, keys.agent_state("default", r)):
+        return msgpack.unpackb(ok.payload.to_bytes(), raw=False).get("cpu", {})
+    return {}
+
+
+def _cpu_before(s, sup: Supervisor, robots: list[int]) -> dict:
+    return {"agents": {r: (_agent_counters(s, r), _threads_cpu(sup.get(f"agent-{r}").pid))
+                       for r in robots},
+            "co": sum(_threads_cpu(sup.get("coordinator").pid).values())}
+
+
+def _cpu_after(s, sup: Supervisor, robots: list[int], before: dict, out: StageRun) -> None:
+    """Per agent and for the coordinator, CPU ms per measured stage since `before`."""
+    n = max(1, len(out.lat) + out.timeouts)
+    for r in robots:
+        pid = sup.get(f"agent-{r}").pid
+        c0, t0 = before["agents"][r]
+        c1, t1 = _agent_counters(s, r), _threads_cpu(pid)
+        row = {k: (c1.get(k, 0.0) - c0.get(k, 0.0)) * 1000 / n for k in ("decode", "plan", "publish")}
+        row |= {k: (t1[k] - t0[k]) * 1000 / n for k in t1}
+        row["planned"] = c1.get("stages", 0) - c0.get("stages", 0)
+        out.agent_cpu.append(row)
+        out.agent_hwm.append(_hwm_mib(pid))
+    co = sup.get("coordinator").pid
+    out.co_cpu = (sum(_threads_cpu(co).values()) - before["co"]) * 1000 / n
 
 
 def _forge(s, heard: _Listener, fin: _Finisher, out: StageRun) -> None:
@@ -321,7 +389,10 @@ def stage_latency(world_name: str, n_agents: int, stages: int, router: str | Non
             s.declare_subscriber(keys.stage("default"), heard.on_stage)
             _start_team(sup, world_name, robots, router, ep,
                         f"/tmp/stage-bench-{ports[1]}.log", kflag)
+            _warm_up(heard, fin)
+            before = _cpu_before(s, sup, robots)
             _measure(heard, fin, stages, out)
+            _cpu_after(s, sup, robots, before, out)
             _forge(s, heard, fin, out)
             token.undeclare()
     return out
@@ -401,9 +472,26 @@ def _row(path: str, n: int | str, xs: list[float], timeouts: int | str = "-",
             f"| {pct(xs, 99):.3f} | {target} |")
 
 
+_CPU_HEAD = ("CPU ms per stage, per agent (median over agents, max in brackets); VmHWM at the "
+             "end of the row\n| row | agents | decode | plan | publish | main thread | "
+             "Zenoh threads | other threads | coordinator | agent VmHWM MiB (median, max) |\n"
+             "|---|---|---|---|---|---|---|---|---|---|\n")
+
+
+def _cpu_row(what: str, n: int, res: StageRun) -> str:
+    def col(k: str) -> str:
+        xs = [c[k] for c in res.agent_cpu]
+        return f"{statistics.median(xs):.2f} ({max(xs):.2f})" if xs else "-"
+
+    h = res.agent_hwm
+    mem = f"{statistics.median(h):.1f}, {max(h):.1f}" if h else "-"
+    return (f"| {what} | {n} | {col('decode')} | {col('plan')} | {col('publish')} | {col('main')} "
+            f"| {col('zenoh')} | {col('other')} | {res.co_cpu:.2f} | {mem} |")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--agents", type=int, nargs="+", default=[3, 10])
+    ap.add_argument("--agents", type=int, nargs="+", default=[3, 10, 20, 30])
     ap.add_argument("--stages", type=int, default=200)
     ap.add_argument("--router", action="store_true",
                     help="also measure every path with all processes clients of a nashteam router")
@@ -425,7 +513,7 @@ def main() -> None:
             xs = plain_latency(PLAIN_N, router=r)
             print(_row(f"plain Zenoh put -> callback ({how})", "-", xs,
                        f"{PLAIN_N - len(xs)} lost"), flush=True)
-        checks = []
+        checks, cpu_rows = [], []
         for n in a.agents:
             world = "paper-office" if n <= 3 else _generated(n)
             label = "paper-office" if n <= 3 else "generated office, ~100 vertices"
@@ -437,9 +525,12 @@ def main() -> None:
                                res.co_lat, res.co_timeouts))
                     print(_row(f"done event -> all agents hold the new action ({what})", n,
                                res.lat, res.timeouts, len(res.plans),
-                               "p50 < 2, p99 < 10 (10 agents)"), flush=True)
+                               _TARGETS.get(n, "-")), flush=True)
                     checks.append(_auth_line(what, res))
+                    cpu_rows.append(_cpu_row(what, n, res))
         print("\n".join(["", *checks]))
+        print("\n" + _CPU_HEAD + "\n".join(cpu_rows))
+        print(f"load average {Path('/proc/loadavg').read_text().strip()}")
         print(f"run time {time.monotonic() - t_start:.0f} s")
 
 if __name__ == "__main__":
