@@ -75,7 +75,7 @@ def measure(world: str, planner: str, timeout: float) -> tuple[dict, float, int,
     while p.poll() is None:
         for pid in _descendants(p.pid)[1:]:
             s = _sample(pid)
-            if s is not None:
+            if s is not None and s[1]:  # an exiting process has no cmdline nor VmHWM left
                 seen[pid] = s
         time.sleep(0.2)
     wall = time.monotonic() - t0

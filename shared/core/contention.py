@@ -96,8 +96,11 @@ def share_doors(model: Model, stage: StageInput, verts, actions: tuple[Action, .
     """
     acts = list(actions)
     pos = [x.position for x in stage.members]
+    wanted = _door_users(model, verts, acts)
     for j, door in enumerate(model.doors):
         dv = model.n_sectors + j
+        if wanted is not None and len(wanted.get(dv, ())) < 2:
+            continue  # fewer than two members use this door: nothing to share
         users = []  # (inside, drive, robot index, side it enters from or None)
         for i, (v, a) in enumerate(zip(verts, acts)):
             if v == dv:
@@ -129,6 +132,23 @@ def share_doors(model: Model, stage: StageInput, verts, actions: tuple[Action, .
                          if a.target == _other_side(model, door, first[3])), None)
             acts[i] = back if back is not None else WAIT
     return tuple(acts)
+
+
+def _door_users(model: Model, verts, acts) -> dict[int, list[int]] | None:
+    """door vertex -> the members that use it (inside it, or entering it), from the joint
+    action as given; None when a member would use two doors (then an earlier door's
+    changes could add a user to a later one, so every door is looked at). Otherwise
+    share_doors changes a member only at its one door, so these lists stay right."""
+    out: dict[int, list[int]] = {}
+    for i, (v, a) in enumerate(zip(verts, acts)):
+        doors = [v] if model.is_door(v) else []
+        if not a.is_wait and model.is_door(a.target) and a.target != v:
+            doors.append(a.target)
+        if len(doors) > 1:
+            return None
+        for d in doors:
+            out.setdefault(d, []).append(i)
+    return out
 
 
 def _other_side(model: Model, door, sector_vertex: int) -> int:
