@@ -142,19 +142,30 @@ def plan_path(p, g, obs: _Obstacles, candidates: np.ndarray) -> tuple[tuple[floa
         return (gp,)
     if candidates.shape[0] == 0:
         return (gp,)
-    C = candidates[:, None, :]
-    ok1 = np.all(seg_dist(P[None, None, :], C, obs.a[None], obs.b[None]) >= req_p[None], axis=1)
+    ok1 = _all_rows(candidates, lambda C: seg_dist(P[None, None, :], C, obs.a[None],
+                                                   obs.b[None]) >= req_p[None])
     cand = candidates[ok1]
     if cand.shape[0] == 0:
         return (gp,)
-    C = cand[:, None, :]
-    ok2 = np.all(seg_dist(C, G[None, None, :], obs.a[None], obs.b[None]) >= req_g[None], axis=1)
+    ok2 = _all_rows(cand, lambda C: seg_dist(C, G[None, None, :], obs.a[None],
+                                             obs.b[None]) >= req_g[None])
     cand = cand[ok2]
     if cand.shape[0] == 0:
         return (gp,)
     cost = np.hypot(*(cand - P).T) + np.hypot(*(G - cand).T)
     w = cand[int(np.argmin(cost))]
     return ((float(w[0]), float(w[1])), gp)
+
+
+_ROWS = 256  # candidates per block in _all_rows
+
+
+def _all_rows(cand: np.ndarray, test) -> np.ndarray:
+    """Per candidate (K, 2): whether `test` of its (k, 1, 2) block holds for every
+    obstacle. The same booleans as one (K, M) test, in blocks of _ROWS candidates, so
+    its (K, M, 2) temporaries (20 MiB for a room-sized lattice) never exist (issue 18)."""
+    return np.concatenate([np.all(test(cand[i:i + _ROWS, None, :]), axis=1)
+                           for i in range(0, cand.shape[0], _ROWS)])
 
 
 def _lattice(rects: Sequence[tuple[float, float, float, float]], inset: float) -> np.ndarray:

@@ -19,7 +19,17 @@ def configure(p: argparse.ArgumentParser) -> None:
     add_zenoh_args(p)
 
 
+# Zenoh's runtimes in an agent (issue 18): its receive, accept and network work handed
+# over to one application worker, so an agent runs 2-3 Zenoh threads instead of 8-11
+# (RON syntax of zenoh-runtime's ZENOH_RUNTIME; read once, when the first session opens).
+# An operator's own ZENOH_RUNTIME is kept.
+AGENT_ZENOH_RUNTIME = "(rx: (handover: app), acc: (handover: app), net: (handover: app))"
+
+
 def run(args: argparse.Namespace) -> int:
+    import os
+
+    os.environ.setdefault("ZENOH_RUNTIME", AGENT_ZENOH_RUNTIME)
     from agent.node import AgentConfig, run_agent
     from shared.errors import UsageError
     from shared.wire.runtime import stop_event

@@ -123,3 +123,65 @@ def test_agent_does_not_load_openssl():
     mods = _imported("import shared.cli, shared.commands.agent, agent.node, shared.wire.runtime")
     assert "shared" in mods
     assert not mods & {"_hashlib", "hmac", "hashlib", "secrets", "ssl"}
+
+
+def _plan_path_in_one_block(p, g, obs, candidates):
+    """agent.controller.plan_path as it was before its tests ran in blocks (issue 18)."""
+    from agent.controller import _pt_seg, seg_dist
+
+    P, G = np.asarray(p, dtype=np.float64), np.asarray(g, dtype=np.float64)
+    gp = (float(G[0]), float(G[1]))
+    if obs.a.shape[0] == 0:
+        return (gp,)
+    req_p = np.minimum(obs.clear, _pt_seg(P[None, :], obs.a, obs.b) - 1e-3)
+    req_g = np.minimum(obs.clear, _pt_seg(G[None, :], obs.a, obs.b) - 1e-3)
+    if np.all(seg_dist(P[None, :], G[None, :], obs.a, obs.b) >= np.minimum(req_p, req_g)):
+        return (gp,)
+    if candidates.shape[0] == 0:
+        return (gp,)
+    C = candidates[:, None, :]
+    cand = candidates[np.all(seg_dist(P[None, None, :], C, obs.a[None], obs.b[None])
+                             >= req_p[None], axis=1)]
+    if cand.shape[0] == 0:
+        return (gp,)
+    C = cand[:, None, :]
+    cand = cand[np.all(seg_dist(C, G[None, None, :], obs.a[None], obs.b[None]) >= req_g[None],
+                       axis=1)]
+    if cand.shape[0] == 0:
+        return (gp,)
+    cost = np.hypot(*(cand - P).T) + np.hypot(*(G - cand).T)
+    w = cand[int(np.argmin(cost))]
+    return ((float(w[0]), float(w[1])), gp)
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.integers(0, 2**32 - 1), st.integers(0, 40), st.integers(0, 900))
+def test_plan_path_in_blocks_plans_the_same_path(seed, m, k):
+    from agent.controller import _Obstacles, plan_path
+
+    rng = np.random.default_rng(seed)
+    a = rng.uniform(0, 8, (m, 2))
+    b = a + rng.uniform(-1.5, 1.5, (m, 2)) * (rng.uniform(size=(m, 1)) < 0.7)  # some discs
+    obs = _Obstacles(a, b, rng.uniform(0.2, 0.6, m))
+    cand = rng.uniform(0, 8, (k, 2))
+    p, g = tuple(rng.uniform(0, 8, 2)), tuple(rng.uniform(0, 8, 2))
+    assert plan_path(p, g, obs, cand) == _plan_path_in_one_block(p, g, obs, cand)
+
+
+def test_plan_path_of_a_room_sized_lattice_needs_little_memory():
+    import tracemalloc
+
+    from agent.controller import _lattice, _Obstacles, plan_path
+
+    rng = np.random.default_rng(1)
+    a = rng.uniform(0, 8, (80, 2))
+    obs = _Obstacles(a, a + rng.uniform(-1, 1, (80, 2)), np.full(80, 0.35))
+    cand = _lattice([(0, 0, 8, 6)], 0.3)
+    tracemalloc.start()
+    try:
+        got = plan_path((0.5, 0.5), (7.5, 5.5), obs, cand)
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert got == _plan_path_in_one_block((0.5, 0.5), (7.5, 5.5), obs, cand)
+    assert cand.shape[0] > 4000 and peak < 4 * 2**20  # one block at a time (was 20 MiB)
