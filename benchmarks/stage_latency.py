@@ -22,11 +22,16 @@ stage row's stages (keyed or not) an outsider's samples go out, an unsigned done
 and the newest stage again unsigned, and an `auth check` line under the table says what
 became of them: whether a stage followed the event, and every process's auth drops.
 
+After the rows, a CPU table: per agent, CPU milliseconds per measured stage, split into
+decode / plan / publish (the agent's own counters, served in its state reply) and its main
+thread, Zenoh's runtime threads and its other threads (from /proc, so at the kernel's
+10 ms tick over all stages), the coordinator's CPU per stage, and each agent's VmHWM.
+
 Every row gives its samples and its timeouts: a stage whose statuses did not all arrive
 within 5 s counts as a timeout and is not in the percentiles (which are over the samples
 only); `distinct plans` counts the different joint actions the agents reported.
 
-    python benchmarks/stage_latency.py [--agents 3 10] [--stages 200] [--router] [--auth]
+    python benchmarks/stage_latency.py [--agents 3 10 20 30] [--stages 200] [--router] [--auth]
 """
 
 from __future__ import annotations
