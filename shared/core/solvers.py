@@ -54,8 +54,8 @@ def solve_exact(game: StageGame) -> Profile:
     robot entering it collects R) plus one private dummy per robot (its best action with
     no reward). Costs are scaled by (N + 1) and a Wait adds 1, so the assignment also
     minimises the number of Waits. Robots that can compete for no sector are solved
-    alone; each group of competing robots is solved by scipy's linear_sum_assignment and
-    then made canonical by fixing robots in id order to their lowest-ranked action that
+    alone; each group of competing robots is solved as an assignment (`min_assignment`,
+    exact in integers; any optimum will do) and then made canonical by fixing robots in id order to their lowest-ranked action that
     keeps the optimum (checked exactly, pruned by a lower bound).
     """
     return _Exact(game).solve()

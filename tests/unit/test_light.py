@@ -56,7 +56,6 @@ def test_all_pairs_table_of_generated_offices_equals_scipy():
     for rooms, seed in ((6, 1), (20, 2), (40, 1)):
         m = Model(generate(rooms=rooms, seed=seed, robots=3))
         edges = {e: x.weight for e, x in m.edges.items()}
-        assert (m.dist == INF).any() or m.n > 0
         assert np.array_equal(m.dist, _scipy_table(m.n, edges))
 
 
