@@ -1,0 +1,186 @@
+"""Light agents (issue 18): the own routines that replace scipy in an agent return what
+scipy returns, and an agent's process does not import the heavy libraries."""
+
+import subprocess
+import sys
+
+import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from scipy.optimize import linear_sum_assignment
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import dijkstra
+
+from shared.core.model import INF, Model
+from shared.core.solvers import min_assignment
+from shared.core.worldgen import generate
+
+
+@st.composite
+def _graphs(draw):
+    n = draw(st.integers(1, 14))
+    pairs = st.tuples(st.integers(0, n - 1), st.integers(0, n - 1))
+    edges = draw(st.dictionaries(pairs, st.integers(1, 10**12), max_size=3 * n))
+    return n, {e: w for e, w in edges.items() if e[0] != e[1]}
+
+
+def _scipy_table(n, edges):
+    if not edges:
+        d = np.full((n, n), np.inf)
+        np.fill_diagonal(d, 0)
+    else:
+        rows, cols = zip(*edges)
+        g = csr_matrix((np.asarray(list(edges.values()), dtype=np.float64), (rows, cols)),
+                       shape=(n, n))
+        d = dijkstra(g, directed=True)
+    return np.where(np.isinf(d), INF, d).astype(np.int64)
+
+
+class _Edge:
+    def __init__(self, w):
+        self.weight = w
+
+
+@settings(max_examples=200, deadline=None)
+@given(_graphs())
+def test_all_pairs_table_equals_scipy_dijkstra(g):
+    n, edges = g
+    m = Model.__new__(Model)  # the table only needs n and edges
+    m.n, m.edges = n, {e: _Edge(w) for e, w in edges.items()}
+    got = Model.dist.func(m)
+    assert got.dtype == np.int64
+    assert np.array_equal(got, _scipy_table(n, edges))
+
+
+def test_all_pairs_table_of_generated_offices_equals_scipy():
+    for rooms, seed in ((6, 1), (20, 2), (40, 1)):
+        m = Model(generate(rooms=rooms, seed=seed, robots=3))
+        edges = {e: x.weight for e, x in m.edges.items()}
+        assert np.array_equal(m.dist, _scipy_table(m.n, edges))
+
+
+@st.composite
+def _matrices(draw):
+    rows = draw(st.integers(1, 7))
+    cols = draw(st.integers(rows, rows + 6))
+    cell = st.one_of(st.none(), st.integers(-10**14, 10**14))
+    m = [[draw(cell) for _ in range(cols)] for _ in range(rows)]
+    for r in range(rows):  # a private column per row, as the exact solver builds them
+        m[r][cols - rows + r] = draw(st.integers(-10**14, 10**14))
+    return m
+
+
+@settings(max_examples=300, deadline=None)
+@given(_matrices())
+def test_min_assignment_total_equals_scipy(m):
+    got = min_assignment(m)
+    assert len(set(got)) == len(got)  # distinct columns
+    assert all(m[r][c] is not None for r, c in enumerate(got))
+    a = np.array([[np.inf if x is None else float(x) for x in row] for row in m])
+    rr, cc = linear_sum_assignment(a)
+    assert sum(m[r][c] for r, c in enumerate(got)) == sum(m[r][c] for r, c in zip(rr, cc))
+
+
+def _imported(code: str) -> set[str]:
+    out = subprocess.run([sys.executable, "-c", code + "\nimport sys\n"
+                          "print(' '.join(sorted({m.split('.')[0] for m in sys.modules})))"],
+                         capture_output=True, text=True, timeout=60, check=True)
+    return set(out.stdout.split())
+
+
+def test_agent_imports_no_scipy_until_a_planner_needs_it():
+    mods = _imported("import shared.cli, shared.commands.agent, agent.node")
+    assert "zenoh" in mods and "agent" in mods  # the check sees what was imported
+    assert not mods & {"scipy", "networkx", "matplotlib", "pandas"}
+
+
+def test_planning_a_stage_with_the_default_planner_imports_no_scipy():
+    mods = _imported(
+        "from shared.core.logsim import simulate\n"
+        "from shared.core.planners import Planner\n"
+        "from shared.core.worldgen import generate\n"
+        "w = generate(rooms=20, seed=3, robots=8)\n"
+        "r = simulate(w, 'event', Planner(w, bodies=True))\n"
+        "assert r.status == 'complete', r.status\n")
+    assert "numpy" in mods and "scipy" not in mods
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.binary(max_size=200), st.binary(max_size=300))
+def test_hmac_and_sha256_equal_the_standard_library(key, msg):
+    import hashlib
+    import hmac
+
+    from shared.core.sha import compare_digest, hmac_sha256, sha256
+
+    assert hmac_sha256(key, msg) == hmac.digest(key, msg, "sha256")
+    assert sha256(msg).hexdigest() == hashlib.sha256(msg).hexdigest()
+    assert compare_digest(msg, msg) and (not msg or not compare_digest(msg, msg[:-1]))
+
+
+def test_agent_does_not_load_openssl():
+    mods = _imported("import shared.cli, shared.commands.agent, agent.node, shared.wire.runtime")
+    assert "shared" in mods
+    assert not mods & {"_hashlib", "hmac", "hashlib", "secrets", "ssl"}
+
+
+def _plan_path_in_one_block(p, g, obs, candidates):
+    """agent.controller.plan_path as it was before its tests ran in blocks (issue 18)."""
+    from agent.controller import _pt_seg, seg_dist
+
+    P, G = np.asarray(p, dtype=np.float64), np.asarray(g, dtype=np.float64)
+    gp = (float(G[0]), float(G[1]))
+    if obs.a.shape[0] == 0:
+        return (gp,)
+    req_p = np.minimum(obs.clear, _pt_seg(P[None, :], obs.a, obs.b) - 1e-3)
+    req_g = np.minimum(obs.clear, _pt_seg(G[None, :], obs.a, obs.b) - 1e-3)
+    if np.all(seg_dist(P[None, :], G[None, :], obs.a, obs.b) >= np.minimum(req_p, req_g)):
+        return (gp,)
+    if candidates.shape[0] == 0:
+        return (gp,)
+    C = candidates[:, None, :]
+    cand = candidates[np.all(seg_dist(P[None, None, :], C, obs.a[None], obs.b[None])
+                             >= req_p[None], axis=1)]
+    if cand.shape[0] == 0:
+        return (gp,)
+    C = cand[:, None, :]
+    cand = cand[np.all(seg_dist(C, G[None, None, :], obs.a[None], obs.b[None]) >= req_g[None],
+                       axis=1)]
+    if cand.shape[0] == 0:
+        return (gp,)
+    cost = np.hypot(*(cand - P).T) + np.hypot(*(G - cand).T)
+    w = cand[int(np.argmin(cost))]
+    return ((float(w[0]), float(w[1])), gp)
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.integers(0, 2**32 - 1), st.integers(0, 40), st.integers(0, 900))
+def test_plan_path_in_blocks_plans_the_same_path(seed, m, k):
+    from agent.controller import _Obstacles, plan_path
+
+    rng = np.random.default_rng(seed)
+    a = rng.uniform(0, 8, (m, 2))
+    b = a + rng.uniform(-1.5, 1.5, (m, 2)) * (rng.uniform(size=(m, 1)) < 0.7)  # some discs
+    obs = _Obstacles(a, b, rng.uniform(0.2, 0.6, m))
+    cand = rng.uniform(0, 8, (k, 2))
+    p, g = tuple(rng.uniform(0, 8, 2)), tuple(rng.uniform(0, 8, 2))
+    assert plan_path(p, g, obs, cand) == _plan_path_in_one_block(p, g, obs, cand)
+
+
+def test_plan_path_of_a_room_sized_lattice_needs_little_memory():
+    import tracemalloc
+
+    from agent.controller import _lattice, _Obstacles, plan_path
+
+    rng = np.random.default_rng(1)
+    a = rng.uniform(0, 8, (80, 2))
+    obs = _Obstacles(a, a + rng.uniform(-1, 1, (80, 2)), np.full(80, 0.35))
+    cand = _lattice([(0, 0, 8, 6)], 0.3)
+    tracemalloc.start()
+    try:
+        got = plan_path((0.5, 0.5), (7.5, 5.5), obs, cand)
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert got == _plan_path_in_one_block((0.5, 0.5), (7.5, 5.5), obs, cand)
+    assert cand.shape[0] > 4000 and peak < 4 * 2**20  # one block at a time (was 20 MiB)
