@@ -8,12 +8,12 @@ prove they solved the same problem and chose the same answer.
 
 from __future__ import annotations
 
+import hashlib
 from dataclasses import dataclass, field
 
 import msgpack
 
 from shared.core.quant import qpos, qprob, unqpos
-from shared.core.sha import sha256  # CPython's own, no OpenSSL: issue 18
 from shared.core.world import Point, World
 
 __all__ = ["Member", "Body", "StageInput", "world_digest", "solution_digest", "SCHEMA"]
@@ -147,7 +147,7 @@ class StageInput:
     def digest(self) -> str:
         """sha256 hex of the canonical encoding."""
         if not self._digest:
-            self._digest.append(sha256(self.encode()).hexdigest())
+            self._digest.append(hashlib.sha256(self.encode()).hexdigest())
         return self._digest[0]
 
     @classmethod
@@ -176,13 +176,13 @@ def world_digest(world: World) -> str:
           for d in world.doors],
          [list(ln) for ln in world.links], list(world.goal),
          [qprob(p.a), qprob(p.reward), qpos(p.robot_diameter), qpos(p.portal_clearance)]]
-    return sha256(msgpack.packb(t, use_bin_type=True)).hexdigest()
+    return hashlib.sha256(msgpack.packb(t, use_bin_type=True)).hexdigest()
 
 
 def solution_digest(stage_digest: str, robots: tuple[int, ...], labels: tuple[str, ...]) -> str:
     """sha256 hex binding a joint action (robot ids and action labels) to its stage input."""
     data = msgpack.packb([stage_digest, list(robots), list(labels)], use_bin_type=True)
-    return sha256(data).hexdigest()
+    return hashlib.sha256(data).hexdigest()
 
 
 def _is_int(x) -> bool:

@@ -25,15 +25,15 @@ as before this module; `nashteam run` always makes keys, so its default is prote
 
 from __future__ import annotations
 
+import hmac
 import json
 import os
+import secrets
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Iterable
 
 import msgpack
-
-from shared.core.sha import compare_digest, hmac_sha256  # no OpenSSL: issue 18
 
 __all__ = ["PROTOCOL", "Keyring", "TeamKeys", "KeyFileError", "roles_for", "agent_role",
            "write_key_files", "FIXED_ROLES", "keyring_for", "take_warnings", "Tokens", "owner_of"]
@@ -60,11 +60,11 @@ def roles_for(robots: Iterable[int]) -> list[str]:
 
 def _derive(secret: bytes, team: str, run: str, sender: str, receiver: str) -> bytes:
     label = f"nashteam/{PROTOCOL}/{team}/{run}/{sender}>{receiver}".encode()
-    return hmac_sha256(secret, label)
+    return hmac.digest(secret, label, "sha256")
 
 
 def _mac(key: bytes, keyexpr: str, payload: bytes, n: int = _TAG) -> bytes:
-    return hmac_sha256(key, keyexpr.encode() + b"\0" + payload)[:n]
+    return hmac.digest(key, keyexpr.encode() + b"\0" + payload, "sha256")[:n]
 
 
 @dataclass(frozen=True)
@@ -79,7 +79,7 @@ class TeamKeys:
 
     @classmethod
     def fresh(cls, team: str, robots: Iterable[int]) -> "TeamKeys":
-        return cls(team, os.urandom(8).hex(), os.urandom(32), tuple(roles_for(robots)))
+        return cls(team, secrets.token_hex(8), secrets.token_bytes(32), tuple(roles_for(robots)))
 
     def keyring(self, role: str) -> "Keyring":
         if role not in self.roles:
@@ -142,7 +142,7 @@ class Keyring:
         if sender is not None and who != sender:
             return None
         key = self.rx.get(who)
-        if key is None or not compare_digest(mac, _mac(key, keyexpr, payload)):
+        if key is None or not hmac.compare_digest(mac, _mac(key, keyexpr, payload)):
             return None
         return who
 
@@ -152,7 +152,7 @@ class Keyring:
         """The proof chunk of our token on `keyexpr` for its readers `to` (None: no keys)."""
         if not self.role:
             return None
-        nonce = os.urandom(_NONCE).hex()
+        nonce = secrets.token_hex(_NONCE)
         tags = [_mac(self.tx[r], keyexpr, nonce.encode(), _TOKEN_TAG).hex()
                 for r in sorted(to) if r in self.tx]
         return "-".join([nonce, *tags])
@@ -166,7 +166,7 @@ class Keyring:
             return False
         nonce, *tags = proof.split("-")
         want = _mac(key, keyexpr, nonce.encode(), _TOKEN_TAG).hex()
-        return any(compare_digest(t, want) for t in tags)
+        return any(hmac.compare_digest(t, want) for t in tags)
 
     # ---- files ----------------------------------------------------------------------
 

@@ -105,25 +105,6 @@ def test_planning_a_stage_with_the_default_planner_imports_no_scipy():
     assert "numpy" in mods and "scipy" not in mods
 
 
-@settings(max_examples=300, deadline=None)
-@given(st.binary(max_size=200), st.binary(max_size=300))
-def test_hmac_and_sha256_equal_the_standard_library(key, msg):
-    import hashlib
-    import hmac
-
-    from shared.core.sha import compare_digest, hmac_sha256, sha256
-
-    assert hmac_sha256(key, msg) == hmac.digest(key, msg, "sha256")
-    assert sha256(msg).hexdigest() == hashlib.sha256(msg).hexdigest()
-    assert compare_digest(msg, msg) and (not msg or not compare_digest(msg, msg[:-1]))
-
-
-def test_agent_does_not_load_openssl():
-    mods = _imported("import shared.cli, shared.commands.agent, agent.node, shared.wire.runtime")
-    assert "shared" in mods
-    assert not mods & {"_hashlib", "hmac", "hashlib", "secrets", "ssl"}
-
-
 def _plan_path_in_one_block(p, g, obs, candidates):
     """agent.controller.plan_path as it was before its tests ran in blocks (issue 18)."""
     from agent.controller import _pt_seg, seg_dist
