@@ -91,21 +91,25 @@ def make_world(kind: str, rooms: int, seed: int, robots: int, folder: Path) -> P
     return out if res.returncode == 0 else None
 
 
-def expected_outcome(world_arg: str, robots: int, sim_seed: int) -> tuple[str, tuple, float]:
-    """(status, unreachable, logical seconds) of the logical run on the true doors."""
+def expected_outcome(world_arg: str, robots: int, sim_seed: int,
+                     planner: str = "game") -> tuple[str, tuple, float]:
+    """(status, unreachable, logical seconds) of `planner`'s logical run on the true doors."""
     world = load_world(world_arg)
     truth = draw_doors(world, sim_seed)
     open_world = dataclasses.replace(world, doors=tuple(d for d in world.doors if truth[d.id]))
-    run = simulate(open_world, "event", robots=tuple(r.id for r in world.robots[:robots]))
+    run = simulate(open_world, "event", planner=planner,
+                   robots=tuple(r.id for r in world.robots[:robots]))
     return run.status, tuple(run.unreachable), run.makespan / MAX_SPEED
 
 
-def run_cell(cell: Cell, world_arg: str, sim_seed: int, timeout: float, folder: Path) -> Cell:
+def run_cell(cell: Cell, world_arg: str, sim_seed: int, timeout: float, folder: Path,
+             planner: str = "game") -> Cell:
     run_dir = folder / f"run-{Path(world_arg).stem}-k{cell.robots}-{time.time_ns()}"
     t0 = time.monotonic()
     res = subprocess.run([*NASHTEAM, "run", world_arg, "--robots", str(cell.robots),
                           "--seed", str(sim_seed), "--timeout", str(timeout), "--quiet",
-                          "--no-record", "--no-report", "--run-dir", str(run_dir)],
+                          "--no-record", "--no-report", "--run-dir", str(run_dir),
+                          "--planner", planner],
                          capture_output=True, text=True, cwd=ROOT, timeout=timeout + 120)
     cell.wall_s = time.monotonic() - t0
     cell.timed_out = "did not end within" in res.stderr

@@ -27,6 +27,11 @@ within 5 s counts as a timeout and is not in the percentiles (which are over the
 only); `distinct plans` counts the different joint actions the agents reported.
 
     python benchmarks/stage_latency.py [--agents 3 10] [--stages 200] [--router] [--auth]
+        [--planner P] [--rooms R]
+
+`--planner P` makes every replica run planner P (the coordinator's `--planner`, carried
+in every stage input); `--rooms R` sets the generated office's size for more than 3
+agents (16 rooms: a medium office, ~26 sectors).
 """
 
 from __future__ import annotations
@@ -225,11 +230,13 @@ _POSE_READERS = ("coordinator", "observer")  # as worldsim tags them
 
 
 def _start_team(sup: Supervisor, world_name: str, robots: list[int], router: str | None,
-                ep: list[str], log: str, kflag) -> None:
-    """The coordinator and one agent per robot, each with its role's --key-file if any."""
+                ep: list[str], log: str, kflag, planner: str = "game") -> None:
+    """The coordinator (its stage inputs name `planner`) and one agent per robot, each
+    with its role's --key-file if any."""
     sup.start("coordinator", python_cmd(
         "coordinator", "--world", world_name, "--robots", str(len(robots)),
-        *_flags(router, ep[1], ep[0]), "--log", log, *kflag("coordinator"))).wait_ready(30)
+        "--planner", planner, *_flags(router, ep[1], ep[0]), "--log", log,
+        *kflag("coordinator"))).wait_ready(30)
     for i, r in enumerate(robots):
         sup.start(f"agent-{r}", python_cmd("agent", "--id", str(r), "--world", world_name,
                                             *_flags(router, ep[2 + i], ep[0], ep[1]),
@@ -299,7 +306,7 @@ def _replies(s, key: str, timeout: float = 3.0):
 
 
 def stage_latency(world_name: str, n_agents: int, stages: int, router: str | None = None,
-                  seed: int = 1, auth: bool = False) -> StageRun:
+                  seed: int = 1, auth: bool = False, planner: str = "game") -> StageRun:
     """Event -> every agent's status of the new stage, and event -> the stage itself;
     every process a client of `router` when given, else peers; with `auth`, every
     process (this one as worldsim, the finishers and the observer) authenticating."""
@@ -320,7 +327,7 @@ def stage_latency(world_name: str, n_agents: int, stages: int, router: str | Non
             s.declare_subscriber(keys.all_status("default"), heard.on_status)
             s.declare_subscriber(keys.stage("default"), heard.on_stage)
             _start_team(sup, world_name, robots, router, ep,
-                        f"/tmp/stage-bench-{ports[1]}.log", kflag)
+                        f"/tmp/stage-bench-{ports[1]}.log", kflag, planner)
             _measure(heard, fin, stages, out)
             _forge(s, heard, fin, out)
             token.undeclare()
@@ -368,15 +375,16 @@ def _auth_line(what: str, res: StageRun) -> str:
             f"{auth_drops(res.co_drops)}; {agents}")
 
 
-def _generated(robots: int) -> str:
-    """A generated office (about 100 vertices) with enough robots, as a temporary file."""
+def _generated(robots: int, rooms: int = 30) -> str:
+    """A generated office (30 rooms: about 100 vertices) with enough robots, as a
+    temporary file."""
     import json
     import tempfile
 
     from shared.core.worldgen import generate, to_json
 
     f = tempfile.NamedTemporaryFile("w", suffix=".json", delete=False)
-    json.dump(to_json(generate(rooms=30, seed=1, robots=robots)), f)
+    json.dump(to_json(generate(rooms=rooms, seed=1, robots=robots)), f)
     f.close()
     return f.name
 
@@ -409,6 +417,10 @@ def main() -> None:
                     help="also measure every path with all processes clients of a nashteam router")
     ap.add_argument("--auth", action="store_true",
                     help="also measure every stage path with every process authenticating")
+    ap.add_argument("--planner", default="game",
+                    help="the planner every replica runs (the coordinator's --planner)")
+    ap.add_argument("--rooms", type=int, default=30,
+                    help="rooms of the generated office used for more than 3 agents")
     a = ap.parse_args()
     if a.auth:
         tag_us, check_us = tag_cost()
@@ -418,7 +430,7 @@ def main() -> None:
         router = _start_router(routers) if a.router else None
         modes = [("peer to peer", None)] + ([("clients via router", router)] if router else [])
         t_start = time.monotonic()
-        print(f"{a.stages} stages per row; percentiles over the samples only")
+        print(f"{a.stages} stages per row; planner {a.planner}; percentiles over the samples only")
         print("| path | agents | samples | timeouts | distinct plans | p50 ms | p99 ms | target |")
         print("|---|---|---|---|---|---|---|---|")
         for how, r in modes:
@@ -427,11 +439,12 @@ def main() -> None:
                        f"{PLAIN_N - len(xs)} lost"), flush=True)
         checks = []
         for n in a.agents:
-            world = "paper-office" if n <= 3 else _generated(n)
-            label = "paper-office" if n <= 3 else "generated office, ~100 vertices"
+            world = "paper-office" if n <= 3 else _generated(n, a.rooms)
+            label = "paper-office" if n <= 3 else f"generated office, {a.rooms} rooms"
             for how, r in modes:
                 for auth in (False, True) if a.auth else (False,):
-                    res = stage_latency(world, n, a.stages, router=r, auth=auth)
+                    res = stage_latency(world, n, a.stages, router=r, auth=auth,
+                                        planner=a.planner)
                     what = f"{label}, {how}" + (", authenticated" if auth else "")
                     print(_row(f"done event -> coordinator's stage received ({what})", n,
                                res.co_lat, res.co_timeouts))
