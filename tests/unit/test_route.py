@@ -167,6 +167,17 @@ def test_route_completes_generated_offices_in_both_modes(together):
             assert run.status == "complete", (seed, mode)
 
 
+@pytest.mark.parametrize("seed,together", [(5, True), (15, True), (23, False), (29, True)])
+def test_one_robot_completes_medium_offices_that_used_to_livelock(seed, together):
+    """With one robot, list scheduling and the nearest-neighbour split are the same tour;
+    without a third start the searches of consecutive stages alternated between two routes
+    and the robot between two places until the stage cap (these four worlds)."""
+    world = generate(16, seed, robots=8, same_sector=together, back_door=0.2)
+    run = simulate(world, "event", planner="route", robots=(1,))
+    assert run.status == "complete", (seed, together, len(run.stages))
+    assert set(run.visited) >= set(world.goal)
+
+
 def route_changes(world, robots, planner="route") -> tuple[int, int]:
     """(route changes, quiet stages) of a logical run: a quiet stage brings no new visit,
     door belief or membership; a change is any robot's route (its goal sectors in order)

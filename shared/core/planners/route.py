@@ -31,7 +31,12 @@ states and the subset DP over covers, for (max, sum) of route weights). More: an
 search (`_Search`; measurements in benchmarks/README.md):
 1. two constructions: list scheduling (the robot that can enter some goal earliest extends
    its route) and route-first-cluster-second (robot 1's nearest-neighbour tour cut into
-   consecutive pieces by a min-max DP), each improved by
+   consecutive pieces by a min-max DP), and for a team of at most INSERTION_ROBOTS a third,
+   farthest insertion (for one robot the first two are the same nearest-neighbour tour, and
+   its descent, which has no other route to move goals to, got stuck often enough that
+   consecutive stages' searches alternated between two routes and the robot between two
+   places: 4 of 60 one-robot runs on medium offices hit the stage cap; measured in
+   benchmarks/results/quality.md), each improved by
 2. a descent with exact route evaluation over granular neighbourhoods: relocate a goal
    (before near successors, after near predecessors, first or last on any route, anywhere
    on a short own route) or a segment of two (near places only), swap two near goals,
@@ -66,6 +71,7 @@ KICKS = 60  # ruin-and-recreate kicks at most
 RUIN = 6  # goals removed by a kick at most
 PATIENCE = 20  # kicks in a row without improvement before the search stops
 EXACT_GOALS = 8  # at most this many goals: the exact subset DP
+INSERTION_ROBOTS = 1  # teams this small: farthest insertion is a third start
 OWN = 12  # routes this short: a goal may move to any place of its own route
 NEAR = 5  # granular neighbourhoods: nearest goals (and robots) per goal
 _FAR = 1 << 55  # the weight of a goal a state cannot reach
@@ -289,6 +295,28 @@ class _Search:
             at[i] = E[at[i]][g]
             left.remove(g)
         return routes
+
+    def insertion(self) -> list[list[int]]:
+        """Farthest insertion: goals in decreasing order of their least first-entry weight
+        from any robot (ties: index), each inserted at the place of every route where the
+        team's longest route grows least, then its own route (ties: robot, place)."""
+        W, S = self.W, self.S
+        self.load([[] for _ in range(self.n)])
+        order = sorted(range(self.G), key=lambda g: (-min(W[s][g] for s in S), g))
+        for g in order:
+            best = None
+            top = sorted(((c, j) for j, c in enumerate(self.costs)), reverse=True)[:2]
+            for b in range(self.n):
+                others = next((c for c, j in top if j != b), 0)
+                for q in range(len(self.routes[b]) + 1):
+                    cb = self.insert_cost(b, q, [g], _FAR)
+                    key = (max(others, cb), cb - self.costs[b], b, q)
+                    if best is None or key < best:
+                        best = key
+            _, _, b, q = best
+            self.routes[b] = self.routes[b][:q] + [g] + self.routes[b][q:]
+            self._refresh(b)
+        return [list(r) for r in self.routes]
 
     # ---- descent ------------------------------------------------------------
 
@@ -517,7 +545,10 @@ class _Search:
 
     def run(self) -> list[list[int]]:
         best, bkey = None, None
-        for start in (self.construct(), self.split()):
+        starts = [self.construct(), self.split()]
+        if self.n <= INSERTION_ROBOTS:
+            starts.append(self.insertion())
+        for start in starts:
             self.load(start)
             self.descend(set(range(self.G)))
             key = self.key()
