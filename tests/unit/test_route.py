@@ -312,3 +312,27 @@ def test_lower_bounds_never_exceed_the_optimum(together):
             b = lower_bound(m, verts, [r.position for r in starts], un, time_limit=20)
             assert 0 < b.value <= best + 1e-9, (seed, n, b, best)
             assert max(b.far, b.per_robot, b.pigeon, b.relaxed or 0) - 1e-5 <= best + 1e-9
+
+
+def test_quality_benchmark_counts_route_changes_as_this_test_does():
+    """benchmarks/quality.py counts route changes at quiet stages from the routes the
+    planner computed while it played; the count must be the one recomputed here."""
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    try:
+        import quality as Q
+    finally:
+        sys.path.remove(str(ROOT / "benchmarks"))
+    world = generate(12, 4, robots=4, same_sector=True, back_door=0.2)
+    R.routes_of, saved = Q._traced_routes_of, R.routes_of
+    try:
+        p = Q._Timed(world)
+        run = simulate(world, "event", p, robots=(1, 2, 3, 4), name="route")
+    finally:
+        R.routes_of = saved
+    # every stage planned, and the final (done) plan, which has no routes
+    assert len(p.trace) == len(run.stages) + 1
+    assert all(r is not None for _, r in p.trace[:-1]) and p.trace[-1][1] is None
+    got = Q.route_changes(p.trace)
+    assert got == route_changes(world, (1, 2, 3, 4))
+    assert got[1] > 5
+    assert Q.route_changes([(1, [[3]]), (1, [[4]]), (2, [[4]]), (2, [[4]])]) == (1, 2)
