@@ -24,12 +24,14 @@ its seed), physical completion time next to the logical one (the logical simulat
 same world with worldsim's true doors, at the agents' maximum speed); writes
 quality_physical.md.
 
-Writes benchmarks/results/quality.md and quality.png (unless --no-write).
+Writes benchmarks/results/quality.md, quality.png and the rows as quality_rows.json
+(unless --no-write).
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import math
 import multiprocessing
 import platform
@@ -579,6 +581,7 @@ def main() -> int:
     if not args.no_write:
         OUT.mkdir(exist_ok=True)
         (OUT / "quality.md").write_text(text)
+        (OUT / "quality_rows.json").write_text(json.dumps(rows))  # to re-render without rerunning
         plot(rows, teams, OUT / "quality.png")
     return 0
 
