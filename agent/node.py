@@ -17,12 +17,13 @@ from dataclasses import dataclass, field
 import msgpack
 import zenoh
 
+from agent.body import make_body
 from agent.controller import Controller
 from agent.parking import park_spots
 from shared.wire import keys
 from shared.wire.auth import Keyring
 from shared.core.actions import WAIT, Action
-from shared.wire.messages import (Cmd, DecodeError, DropCounter, End, Event, Scan, Stage, Status,
+from shared.wire.messages import (DecodeError, DropCounter, End, Event, Scan, Stage, Status,
                              decode, encode)
 from shared.core.model import INF
 from shared.core.planners import DONE, UNREACHABLE, Planner, PlanError
@@ -33,9 +34,9 @@ from shared.core.world import Point, World
 
 __all__ = ["AgentConfig", "Agent", "run_agent"]
 
-_SCAN, _STAGE, _END, _COORD = "scan", "stage", "end", "coordinator"
-_FROM = {_SCAN: "worldsim", _STAGE: "coordinator", _END: "coordinator"}  # who may send them
-_TO_WORLD, _TO_TEAM = ("worldsim",), ("coordinator", "observer")  # who reads ours
+_STAGE, _END, _COORD = "stage", "end", "coordinator"
+_FROM = {_STAGE: "coordinator", _END: "coordinator"}  # who may send them (the body checks its own)
+_TO_TEAM = ("coordinator", "observer")  # who reads ours
 
 
 @dataclass(frozen=True, slots=True)
@@ -50,6 +51,8 @@ class AgentConfig:
     stale_wait: float = 10.0  # wall seconds a stale stage is held still before acting again
     verbose: bool = True
     keys: Keyring = field(default_factory=Keyring.none)  # shared.wire.auth
+    body: str = "worldsim"  # or "ros2" (agent.body; `ros` is its agent.ros2body.RosBodyConfig)
+    ros: object = None
 
 
 @dataclass
@@ -106,7 +109,7 @@ class Agent:
         self._lock = threading.Lock()
         self._snapshot: dict = {}
         self.keys = cfg.keys
-        self.pub_cmd = session.declare_publisher(keys.cmd(self.team, self.robot), express=True)
+        self.body = make_body(cfg, self.model, session, self.drops)
         self.pub_status = session.declare_publisher(keys.status(self.team, self.robot))
         self.pub_event = session.declare_publisher(keys.event(self.team, self.robot), express=True)
 
@@ -298,8 +301,7 @@ class Agent:
     def _send_cmd(self, tick: int, vel: float, omega: float) -> None:
         e, s = max(self.newest, (0, 0))
         self.last_tick = tick
-        self._put(self.pub_cmd, encode(Cmd(str(self.robot), self.robot, tick, vel, omega, e, s)),
-                  _TO_WORLD)
+        self.body.command(tick, vel, omega, e, s)
 
     def _event(self, kind: str, scan: Scan, reason: str = "", door: str = "") -> None:
         h = self.held
@@ -350,8 +352,7 @@ class Agent:
               + (f" (from {source})" if source != "coordinator" else ""), flush=True)
 
     def stop_robot(self) -> None:
-        self._put(self.pub_cmd, encode(Cmd(str(self.robot), self.robot, self.last_tick, 0.0, 0.0,
-                                           *max(self.newest, (0, 0)))), _TO_WORLD)
+        self.body.command(self.last_tick, 0.0, 0.0, *max(self.newest, (0, 0)))
 
     def _put(self, pub, payload: bytes, to: tuple[str, ...]) -> None:
         """Publish, tagged for its readers (shared.wire.auth)."""
@@ -381,6 +382,7 @@ def run_agent(cfg: AgentConfig, world: World, stop: threading.Event) -> int:
                 loop.step()
         finally:
             agent.stop_robot()
+            agent.body.close()
             token.undeclare()
             print(f"DROPS agent-{cfg.robot} {json.dumps(agent.drops.snapshot(), sort_keys=True)}",
                   flush=True)
@@ -390,7 +392,7 @@ def run_agent(cfg: AgentConfig, world: World, stop: threading.Event) -> int:
 def _declare(session, agent: Agent, cfg: AgentConfig, inbox: Inbox):
     """Subscribe the agent's inputs into `inbox`, serve its state; its liveliness token."""
     team, rid = cfg.zenoh.team, cfg.robot
-    session.declare_subscriber(keys.scan(team, rid), inbox.sink(_SCAN))
+    agent.body.declare(inbox)
     session.declare_subscriber(keys.stage(team), inbox.sink(_STAGE))
     session.declare_subscriber(keys.end(team), inbox.sink(_END))
     session.liveliness().declare_subscriber(keys.alive(team, "coordinator"),
@@ -455,19 +457,15 @@ class _Loop:
             _newest_stage(agent, stages)
         if kind == _COORD:
             agent.coordinator_alive = sample.kind == zenoh.SampleKind.PUT
+            agent.body.team(agent.coordinator_alive)
         elif kind == _END:
             agent.handle_end(payload)
         else:
-            self._take_scan(payload)
+            scan = agent.body.take(kind, sample)
+            if scan is not None:
+                self._take_scan(scan)
 
-    def _take_scan(self, payload: bytes) -> None:
-        try:
-            scan = decode(payload, Scan)
-            if scan.robot != self.cfg.robot or scan.sender != "worldsim":
-                raise DecodeError("scan for another robot")
-        except DecodeError:
-            self.agent.drops.drop("scan")
-            return
+    def _take_scan(self, scan: Scan) -> None:
         if self.waiting is None:
             self.since = time.monotonic()
         elif self.withheld:  # the world moved on without us (grace): answer anew

@@ -18,7 +18,7 @@ import msgpack
 
 __all__ = [
     "SCHEMA", "DecodeError", "Message", "Pose", "Scan", "Cmd", "DoorState", "Control",
-    "Stage", "End", "Status", "Event", "encode", "decode", "DropCounter",
+    "Stage", "End", "Status", "Event", "Clock", "Ack", "encode", "decode", "DropCounter",
 ]
 
 SCHEMA = 1
@@ -102,6 +102,43 @@ class Cmd(Message):
         _nonneg(self.tick, "tick")
         if self.sender != str(self.robot):
             raise DecodeError("a cmd must be sent by its robot")
+
+
+@dataclass(frozen=True, slots=True)
+class Clock(Message):
+    """worldsim --ros2 -> agents on ROS 2 bodies: the sim clock of tick `tick` (what a
+    team Scan carries besides the sensors: its ROS LaserScan and Odometry are stamped
+    `t`), sent after them; see docs/ros2.md."""
+
+    KIND: ClassVar[str] = "clock"
+    tick: int
+    t: float
+    epoch: int = 0
+    stage: int = 0
+    ended: str = ""
+
+    def validate(self) -> None:
+        _nonneg(self.tick, "tick")
+
+
+@dataclass(frozen=True, slots=True)
+class Ack(Message):
+    """agent on a ROS 2 body -> worldsim --ros2: the scan of `tick` was answered by the
+    cmd_vel Twist numbered `seq` (its rmw_zenoh sequence number), under (epoch, stage)."""
+
+    KIND: ClassVar[str] = "ack"
+    robot: int
+    tick: int
+    seq: int
+    epoch: int = 0
+    stage: int = 0
+
+    def validate(self) -> None:
+        _positive_id(self.robot)
+        _nonneg(self.tick, "tick")
+        _nonneg(self.seq, "seq")
+        if self.sender != str(self.robot):
+            raise DecodeError("an ack must be sent by its robot")
 
 
 @dataclass(frozen=True, slots=True)
