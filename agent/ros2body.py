@@ -1,0 +1,219 @@
+"""A ROS 2 robot as the agent's body, over rmw_zenoh (shared.wire.ros2; docs/ros2.md).
+
+Two Zenoh sessions: the team's (as for every agent) and the ROS one, a client of the
+robot's router (`rmw_zenohd`, or worldsim --ros2). The body is node `nashteam_agent`
+in the robot's namespace: it subscribes the LaserScan (any number of rays, folded onto
+the 8 rangers) and the pose (nav_msgs/Odometry or PoseWithCovarianceStamped, carried
+from the map frame into the world's by `map_to_world`), and publishes cmd_vel Twists,
+clamped to the configured limits.
+
+Real robots run on wall time: every LaserScan (once a pose is known) is one tick.
+Against worldsim --ros2 (`sim_clock`) the body joins the LaserScan and pose stamped
+`t` with the team's Clock of that tick, and acknowledges each Twist on the team's Ack
+key, so the lockstep run is the same every time (docs/ros2.md, "Pacing").
+
+Safety: a zero Twist on close (exit, stop), while the team's coordinator is gone, on a
+stale stage (the agent stops the robot), and for a scan whose pose is outside the map.
+A killed agent sends nothing: only the robot's own cmd_vel timeout stops it then.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass, fields, replace
+
+from shared.wire import keys, ros2
+from shared.wire.messages import Ack, Clock, DecodeError, Scan, decode, encode
+from shared.wire.transport import ZenohArgs, open_session
+
+__all__ = ["RosBodyConfig", "Ros2Body", "fold_rays", "to_world", "clamp"]
+
+N_RANGERS = 8
+
+
+@dataclass(frozen=True, slots=True)
+class RosBodyConfig:
+    """The ROS side of one robot; `load(path)` reads a JSON file of these fields."""
+
+    namespace: str = "/"
+    domain: int = 0
+    connect: tuple[str, ...] = ("tcp/127.0.0.1:7447",)  # the robot's rmw_zenohd
+    node: str = "nashteam_agent"
+    scan_topic: str = "scan"
+    pose_topic: str = "odom"
+    pose_type: str = "odometry"  # or "pose": geometry_msgs/PoseWithCovarianceStamped
+    cmd_topic: str = "cmd_vel"
+    map_to_world: tuple[float, float, float] = (0.0, 0.0, 0.0)  # dx, dy (m), dtheta (rad)
+    max_linear: float = 0.5  # |v| limit, m/s
+    max_angular: float = 2.0  # |omega| limit, rad/s
+    range_cap: float = 4.0  # rangers read at most this (the controller's sensor reach)
+    range_offset: float = 0.0  # subtracted from every ray (scanner centre -> robot rim)
+    ray_window: float = 0.0  # rad either side of a ranger's bearing; 0: the nearest ray
+    humble: bool = False  # no type hashes in keys and tokens
+    sim_clock: bool = False  # paced by worldsim --ros2's Clock (lockstep runs)
+
+    @classmethod
+    def load(cls, path: str | None, **over) -> "RosBodyConfig":
+        d = json.loads(open(path, encoding="utf-8").read()) if path else {}
+        names = {f.name for f in fields(cls)}
+        bad = set(d) - names
+        if bad:
+            raise ValueError(f"{path}: unknown fields {sorted(bad)}")
+        for k in ("connect", "map_to_world"):
+            if k in d:
+                d[k] = tuple(d[k])
+        cfg = replace(cls(**d), **{k: v for k, v in over.items() if v is not None})
+        if cfg.pose_type not in ("odometry", "pose") or len(cfg.map_to_world) != 3:
+            raise ValueError("pose_type is odometry or pose; map_to_world is [dx, dy, dtheta]")
+        return cfg
+
+
+def fold_rays(ranges, angle_min: float, increment: float, range_min: float,
+              range_max: float, cap: float, offset: float = 0.0,
+              window: float = 0.0) -> tuple[float, ...]:
+    """8 rangers (bearing k*45 deg, counter-clockwise from the heading) from any scan:
+    each the nearest valid ray within `window` of its bearing (always the ray nearest
+    its bearing); invalid rays (NaN, inf, outside [range_min, range_max]) read `cap`."""
+    n = len(ranges)
+    out = []
+    for k in range(N_RANGERS):
+        bearing = k * 2.0 * math.pi / N_RANGERS
+        best = cap
+        if n and increment != 0.0:
+            lo = math.ceil((bearing - window - angle_min) / increment - 1e-9)
+            hi = math.floor((bearing + window - angle_min) / increment + 1e-9)
+            near = round((bearing - angle_min) / increment)
+            idx = set(range(lo, hi + 1)) | {near}
+            for i in idx:
+                j = i % n if abs(increment * n - 2 * math.pi) < 1e-3 else i
+                if 0 <= j < n:
+                    r = float(ranges[j])
+                    if math.isfinite(r) and range_min <= r <= range_max:
+                        best = min(best, max(0.0, r - offset))
+        out.append(min(best, cap))
+    return tuple(out)
+
+
+def to_world(x: float, y: float, theta: float, tf: tuple[float, float, float]):
+    """A map-frame pose in the world's frame: rotate by dtheta, then shift by (dx, dy)."""
+    dx, dy, dth = tf
+    if dth == 0.0:
+        return x + dx, y + dy, theta
+    c, s = math.cos(dth), math.sin(dth)
+    th = math.atan2(math.sin(theta + dth), math.cos(theta + dth))
+    return c * x - s * y + dx, s * x + c * y + dy, th
+
+
+def clamp(vel: float, omega: float, max_linear: float, max_angular: float):
+    """The command within the limits (a NaN is a stop)."""
+    if not (math.isfinite(vel) and math.isfinite(omega)):
+        return 0.0, 0.0
+    return max(-max_linear, min(max_linear, vel)), max(-max_angular, min(max_angular, omega))
+
+
+class Ros2Body:
+    """The agent's body on a ROS 2 robot (see the module doc)."""
+
+    def __init__(self, cfg, model, team_session, drops):
+        self.cfg, self.rc, self.model, self.drops = cfg, cfg.ros, model, drops
+        self.team_s = team_session
+        self.kinds = ("ros-scan", "ros-pose", "clock")
+        self.s = open_session(ZenohArgs(team=cfg.zenoh.team, mode="client",
+                                        connect=tuple(self.rc.connect),
+                                        lease_ms=cfg.zenoh.lease_ms))
+        self.node = ros2.Node(self.s, self.rc.domain, self.rc.namespace, self.rc.node,
+                              self.rc.humble)
+        self.pose_type = ros2.ODOMETRY if self.rc.pose_type == "odometry" else ros2.POSE_COV
+        self.cmd_pub = self.node.publisher(self.rc.cmd_topic, ros2.TWIST)
+        self.ack_pub = team_session.declare_publisher(keys.ack(cfg.zenoh.team, cfg.robot),
+                                                      express=True)
+        self.scan_msg = None  # (stamp ns, 8 ranges)
+        self.pose = None  # (stamp ns, x, y, theta) in the world's frame
+        self.clock: Clock | None = None
+        self.vertex: int | None = None
+        self.ticks = 0
+        self.team_alive = True
+
+    def declare(self, inbox) -> None:
+        self.node.subscribe(self.rc.scan_topic, ros2.LASER_SCAN, inbox.sink("ros-scan"))
+        self.node.subscribe(self.rc.pose_topic, self.pose_type, inbox.sink("ros-pose"))
+        if self.rc.sim_clock:
+            self.team_s.declare_subscriber(keys.clock(self.cfg.zenoh.team), inbox.sink("clock"))
+
+    def take(self, kind: str, sample) -> Scan | None:
+        try:
+            if kind == "clock":
+                self._take_clock(sample)
+            elif kind == "ros-pose":
+                msg, _, _ = self.node.take(sample, self.pose_type)
+                x, y, th, st = ros2.planar_pose(msg)
+                self.pose = (st, *to_world(x, y, th, self.rc.map_to_world))
+            else:
+                msg, _, _ = self.node.take(sample, ros2.LASER_SCAN)
+                rc = self.rc
+                self.scan_msg = (ros2.stamp_ns(msg.header.stamp), fold_rays(
+                    msg.ranges, msg.angle_min, msg.angle_increment, msg.range_min,
+                    msg.range_max, rc.range_cap, rc.range_offset, rc.ray_window))
+                if not rc.sim_clock:
+                    return self._scan_now()
+        except DecodeError:
+            self.drops.drop(f"ros:{kind}")
+            return None
+        return self._scan_sim() if self.rc.sim_clock else None
+
+    def _take_clock(self, sample) -> None:
+        if not self.cfg.keys.check(sample, "worldsim"):
+            raise DecodeError("clock not from worldsim")
+        c = decode(sample.payload.to_bytes(), Clock)
+        if c.sender != "worldsim":
+            raise DecodeError("clock not from worldsim")
+        self.clock = c
+
+    def _scan_now(self) -> Scan | None:
+        """Wall-time pacing: each LaserScan is the next tick, with the newest pose."""
+        if self.pose is None:
+            return None
+        self.ticks += 1
+        st = self.scan_msg[0]
+        return self._scan(self.ticks, st / 1e9, self.scan_msg[1], self.pose[1:])
+
+    def _scan_sim(self) -> Scan | None:
+        """Sim-clock pacing: the scan, pose and Clock of one tick, once all three are in."""
+        c, sc, p = self.clock, self.scan_msg, self.pose
+        if c is None or sc is None or p is None:
+            return None
+        want = ros2.stamp_ns(ros2.stamp(c.t))
+        if sc[0] != want or p[0] != want:
+            return None
+        self.clock = None  # one scan per tick
+        return self._scan(c.tick, c.t, sc[1], p[1:], c.epoch, c.stage, c.ended)
+
+    def _scan(self, tick, t, ranges, pose, epoch=0, stage=0, ended="") -> Scan:
+        x, y, th = pose
+        self.vertex = self.model.localise((x, y), self.vertex)
+        vid = "" if self.vertex is None else self.model.ids[self.vertex]
+        return Scan("worldsim", self.cfg.robot, t, tick, ranges, x, y, th, vid, epoch, stage,
+                    ended)
+
+    def command(self, tick: int, vel: float, omega: float, epoch: int, stage: int) -> None:
+        if not self.team_alive:
+            vel = omega = 0.0
+        v, w = clamp(vel, omega, self.rc.max_linear, self.rc.max_angular)
+        seq = self.cmd_pub.put(ros2.twist(v, w))
+        if self.rc.sim_clock:
+            payload = encode(Ack(str(self.cfg.robot), self.cfg.robot, tick, seq, epoch, stage))
+            self.ack_pub.put(payload, attachment=self.cfg.keys.tag(
+                str(self.ack_pub.key_expr), payload, ("worldsim",)))
+
+    def team(self, alive: bool) -> None:
+        self.team_alive = alive
+        if not alive:
+            self.cmd_pub.put(ros2.twist(0.0, 0.0))
+
+    def close(self) -> None:
+        try:
+            self.cmd_pub.put(ros2.twist(0.0, 0.0))
+        finally:
+            self.node.close()
+            self.s.close()

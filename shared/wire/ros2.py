@@ -1,0 +1,298 @@
+"""ROS 2 over rmw_zenoh, with no ROS installed: every ROS key, token and payload here.
+
+Follows rmw_zenoh's docs/design.md (Jazzy and later):
+
+    data key     <domain>/<fq topic without its leading />/<pkg>::msg::dds_::<Type>_/<RIHS01_hash>
+    liveliness   @ros2_lv/<domain>/<zid>/<node id>/<entity id>/<NN|MP|MS>/<enclave>/<namespace>
+                 /<node>[/<fq topic>/<dds type>/<hash>/<qos>]   (names mangled: / -> %, empty -> %)
+    payload      CDR with its 4-byte encapsulation header (rosbags' typestore serialises)
+    attachment   int64 sequence number, int64 source timestamp (ns), 1-byte length 16, 16-byte
+                 GID: 33 bytes, little endian; rmw_zenoh subscribers need it on every sample
+
+Humble's rmw_zenoh has no type hashes: keys and tokens carry `TypeHashNotSupported`
+(`humble=True`). Message definitions and RIHS01 hashes come from rosbags (the Jazzy
+store). Payloads that do not parse raise DecodeError: callers drop and count them.
+"""
+
+from __future__ import annotations
+
+import os
+import struct
+import time
+from functools import lru_cache
+
+from shared.wire.messages import DecodeError
+
+__all__ = ["LASER_SCAN", "ODOMETRY", "POSE_COV", "TWIST", "CLOCK", "TYPES", "typestore",
+           "dds_name", "type_hash", "fq_name", "mangle", "data_key", "qos_string", "node_token",
+           "entity_token", "pack_attachment", "parse_attachment", "encode", "decode",
+           "parse_token", "Node", "NO_HASH", "ADMIN", "stamp", "stamp_ns", "laser_scan",
+           "odometry", "pose_cov", "twist", "clock", "planar_pose"]
+
+LASER_SCAN = "sensor_msgs/msg/LaserScan"
+ODOMETRY = "nav_msgs/msg/Odometry"
+POSE_COV = "geometry_msgs/msg/PoseWithCovarianceStamped"
+TWIST = "geometry_msgs/msg/Twist"
+CLOCK = "rosgraph_msgs/msg/Clock"
+TYPES = (LASER_SCAN, ODOMETRY, POSE_COV, TWIST, CLOCK)
+ADMIN = "@ros2_lv"
+NO_HASH = "TypeHashNotSupported"  # Humble
+_ATT = struct.Struct("<qqB16s")  # 33 bytes
+_MAX_PAYLOAD = 1 << 20
+
+
+@lru_cache(maxsize=1)
+def typestore():
+    """rosbags' Jazzy typestore (message classes, CDR, RIHS01 hashes)."""
+    from rosbags.typesys import Stores, get_typestore
+
+    return get_typestore(Stores.ROS2_JAZZY)
+
+
+def dds_name(ros_type: str) -> str:
+    """'sensor_msgs/msg/LaserScan' -> 'sensor_msgs::msg::dds_::LaserScan_'."""
+    pkg, kind, name = ros_type.split("/")
+    return f"{pkg}::{kind}::dds_::{name}_"
+
+
+@lru_cache(maxsize=None)
+def type_hash(ros_type: str, humble: bool = False) -> str:
+    return NO_HASH if humble else typestore().hash_rihs01(ros_type)
+
+
+def fq_name(namespace: str, topic: str) -> str:
+    """The fully qualified topic: `topic` under `namespace` unless absolute."""
+    if topic.startswith("/"):
+        return topic
+    ns = "/" + namespace.strip("/") if namespace.strip("/") else ""
+    return f"{ns}/{topic}"
+
+
+def mangle(name: str) -> str:
+    return "%" if name in ("", "/") else name.replace("/", "%")
+
+
+def data_key(domain: int, fq_topic: str, ros_type: str, humble: bool = False) -> str:
+    return f"{domain}/{fq_topic.lstrip('/')}/{dds_name(ros_type)}/{type_hash(ros_type, humble)}"
+
+
+def qos_string(reliable: bool = True, depth: int = 10) -> str:
+    """rmw_zenoh's QoS chunk: defaults left empty (reliable, volatile, keep-last)."""
+    return f"{'' if reliable else '2'}::,{depth}:,:,:,,"
+
+
+def node_token(domain: int, zid: str, node_id: int, namespace: str, node: str) -> str:
+    return f"{ADMIN}/{domain}/{zid}/{node_id}/{node_id}/NN/%/{mangle(namespace)}/{mangle(node)}"
+
+
+def entity_token(domain: int, zid: str, node_id: int, entity_id: int, kind: str,
+                 namespace: str, node: str, fq_topic: str, ros_type: str, qos: str,
+                 humble: bool = False) -> str:
+    """A publisher's (MP) or subscription's (MS) token."""
+    return (f"{ADMIN}/{domain}/{zid}/{node_id}/{entity_id}/{kind}/%/{mangle(namespace)}/"
+            f"{mangle(node)}/{mangle(fq_topic)}/{dds_name(ros_type)}/"
+            f"{type_hash(ros_type, humble)}/{qos}")
+
+
+def parse_token(key: str) -> dict | None:
+    """The fields of an @ros2_lv token (None if it is not one)."""
+    p = str(key).split("/")
+    if len(p) < 9 or p[0] != ADMIN or p[5] not in ("NN", "MP", "MS", "SS", "SC"):
+        return None
+    out = {"domain": p[1], "zid": p[2], "node_id": p[3], "entity_id": p[4], "kind": p[5],
+           "namespace": p[7].replace("%", "/"), "node": p[8]}
+    if len(p) >= 13:
+        out.update(topic=p[9].replace("%", "/"), type=p[10], hash=p[11], qos=p[12])
+    return out
+
+
+def pack_attachment(seq: int, ts_ns: int, gid: bytes) -> bytes:
+    return _ATT.pack(seq, ts_ns, 16, gid)
+
+
+def parse_attachment(att: bytes | None) -> tuple[int, int, bytes]:
+    """(sequence number, source timestamp ns, GID); DecodeError if malformed."""
+    if att is None or len(att) != _ATT.size:
+        raise DecodeError("attachment is not 33 bytes")
+    seq, ts, n, gid = _ATT.unpack(att)
+    if n != 16:
+        raise DecodeError("attachment GID length is not 16")
+    return seq, ts, gid
+
+
+def encode(msg, ros_type: str) -> bytes:
+    return bytes(typestore().serialize_cdr(msg, ros_type))
+
+
+def decode(payload: bytes, ros_type: str):
+    """The message of a CDR payload; DecodeError for anything that does not parse."""
+    if len(payload) < 4 or len(payload) > _MAX_PAYLOAD or payload[0] != 0 or payload[1] not in (0, 1):
+        raise DecodeError("not a CDR payload")
+    try:
+        return typestore().deserialize_cdr(payload, ros_type)
+    except Exception as e:  # rosbags raises assorted errors on truncated data
+        raise DecodeError(f"bad CDR for {ros_type}: {type(e).__name__}") from None
+
+
+class _Publisher:
+    """One rmw_zenoh publisher: its key, its MP token, its GID and sequence numbers."""
+
+    def __init__(self, node: "Node", fq: str, ros_type: str, entity_id: int):
+        self.ros_type, self.fq = ros_type, fq
+        self.key = data_key(node.domain, fq, ros_type, node.humble)
+        self.gid = os.urandom(16)
+        self.seq = 0
+        import zenoh
+
+        self._pub = node.session.declare_publisher(
+            self.key, encoding="application/cdr", express=True,
+            congestion_control=zenoh.CongestionControl.BLOCK)
+        self._token = node.session.liveliness().declare_token(entity_token(
+            node.domain, node.zid, node.node_id, entity_id, "MP", node.namespace, node.name,
+            fq, ros_type, qos_string(), node.humble))
+
+    def put(self, msg) -> int:
+        """Publish `msg`; its sequence number."""
+        return self.put_raw(encode(msg, self.ros_type))
+
+    def put_raw(self, payload: bytes) -> int:
+        self.seq += 1
+        self._pub.put(payload, attachment=pack_attachment(self.seq, time.time_ns(), self.gid))
+        return self.seq
+
+    def close(self) -> None:
+        for ent in (self._token, self._pub):
+            try:
+                ent.undeclare()
+            except Exception:
+                pass
+
+
+class Node:
+    """A ROS 2 node on a Zenoh session: its NN token, publishers and subscriptions.
+
+    `subscribe(topic, type, sink)` hands `sink` the raw zenoh samples (callers decode
+    off the network thread); `take(sample, type)` decodes one: (message, seq, gid) or
+    DecodeError."""
+
+    def __init__(self, session, domain: int, namespace: str, name: str, humble: bool = False):
+        self.session, self.domain, self.humble = session, domain, humble
+        self.namespace = "/" + namespace.strip("/") if namespace.strip("/") else "/"
+        self.name, self.node_id = name, 0
+        self.zid = str(session.zid())
+        self._next = 0
+        self._ents: list = []
+        self._ents.append(session.liveliness().declare_token(
+            node_token(domain, self.zid, self.node_id, self.namespace, name)))
+
+    def _entity_id(self) -> int:
+        self._next += 1
+        return self._next
+
+    def topic(self, topic: str) -> str:
+        return fq_name(self.namespace, topic)
+
+    def publisher(self, topic: str, ros_type: str) -> _Publisher:
+        pub = _Publisher(self, self.topic(topic), ros_type, self._entity_id())
+        self._ents.append(pub)
+        return pub
+
+    def subscribe(self, topic: str, ros_type: str, sink) -> str:
+        fq = self.topic(topic)
+        key = data_key(self.domain, fq, ros_type, self.humble)
+        self._ents.append(self.session.declare_subscriber(key, sink))
+        self._ents.append(self.session.liveliness().declare_token(entity_token(
+            self.domain, self.zid, self.node_id, self._entity_id(), "MS", self.namespace,
+            self.name, fq, ros_type, qos_string(), self.humble)))
+        return key
+
+    @staticmethod
+    def take(sample, ros_type: str):
+        att = sample.attachment
+        seq, _, gid = parse_attachment(None if att is None else att.to_bytes())
+        return decode(sample.payload.to_bytes(), ros_type), seq, gid
+
+    def close(self) -> None:
+        for ent in reversed(self._ents):
+            try:
+                (ent.close if isinstance(ent, _Publisher) else ent.undeclare)()
+            except Exception:
+                pass
+        self._ents.clear()
+
+
+# ---- the messages nashteam sends and reads (rosbags classes) -------------------------
+
+def stamp(t: float):
+    """builtin_interfaces/Time of `t` seconds (whole nanoseconds)."""
+    ns = round(t * 1e9)
+    return typestore().types["builtin_interfaces/msg/Time"](sec=ns // 10**9, nanosec=ns % 10**9)
+
+
+def stamp_ns(st) -> int:
+    return st.sec * 10**9 + st.nanosec
+
+
+def _header(t: float, frame: str):
+    return typestore().types["std_msgs/msg/Header"](stamp=stamp(t), frame_id=frame)
+
+
+def laser_scan(t: float, frame: str, ranges, range_max: float, angle_min: float = 0.0,
+               increment: float = 0.7853981633974483, scan_time: float = 0.05):
+    import numpy as np
+
+    rs = np.asarray(ranges, dtype=np.float32)
+    return typestore().types[LASER_SCAN](
+        header=_header(t, frame), angle_min=angle_min,
+        angle_max=angle_min + increment * (len(rs) - 1), angle_increment=increment,
+        time_increment=0.0, scan_time=scan_time, range_min=0.0, range_max=range_max,
+        ranges=rs, intensities=np.zeros(0, dtype=np.float32))
+
+
+def _pose(x: float, y: float, theta: float):
+    import math
+
+    T = typestore().types
+    return T["geometry_msgs/msg/Pose"](
+        position=T["geometry_msgs/msg/Point"](x=x, y=y, z=0.0),
+        orientation=T["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=math.sin(theta / 2),
+                                                      w=math.cos(theta / 2)))
+
+
+def odometry(t: float, frame: str, child: str, x: float, y: float, theta: float,
+             vel: float = 0.0, omega: float = 0.0):
+    import numpy as np
+
+    T, cov = typestore().types, np.zeros(36, dtype=np.float64)
+    return T[ODOMETRY](
+        header=_header(t, frame), child_frame_id=child,
+        pose=T["geometry_msgs/msg/PoseWithCovariance"](pose=_pose(x, y, theta), covariance=cov),
+        twist=T["geometry_msgs/msg/TwistWithCovariance"](twist=twist(vel, omega), covariance=cov))
+
+
+def pose_cov(t: float, frame: str, x: float, y: float, theta: float):
+    import numpy as np
+
+    T = typestore().types
+    return T[POSE_COV](header=_header(t, frame), pose=T["geometry_msgs/msg/PoseWithCovariance"](
+        pose=_pose(x, y, theta), covariance=np.zeros(36, dtype=np.float64)))
+
+
+def twist(vel: float, omega: float):
+    T = typestore().types
+    v3 = T["geometry_msgs/msg/Vector3"]
+    return T[TWIST](linear=v3(x=vel, y=0.0, z=0.0), angular=v3(x=0.0, y=0.0, z=omega))
+
+
+def clock(t: float):
+    return typestore().types[CLOCK](clock=stamp(t))
+
+
+def planar_pose(msg) -> tuple[float, float, float, int]:
+    """(x, y, yaw, stamp ns) of an Odometry or a PoseWithCovarianceStamped."""
+    import math
+
+    p = msg.pose.pose
+    q = p.orientation
+    yaw = math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
+    return p.position.x, p.position.y, yaw, stamp_ns(msg.header.stamp)
