@@ -56,6 +56,10 @@ class SimConfig:
     duration: float = 0.0  # simulated seconds, 0 = run until stopped
     extra_state: dict = field(default_factory=dict)
     keys: Keyring = field(default_factory=Keyring.none)  # shared.wire.auth
+    # --ros2: every robot a ROS 2 robot over rmw_zenoh (worldsim.ros2), on a router session
+    ros2: bool = False
+    ros_listen: tuple[str, ...] = ()
+    ros_domain: int = 0
 
 
 class _Process:
@@ -69,6 +73,7 @@ class _Process:
         self.late: dict[int, int] = {}
         self.keys = cfg.keys
         self._agent_tokens = Tokens()
+        self.ros = None  # worldsim.ros2.RosRobots with --ros2
         bp = dict(encoding="application/msgpack", congestion_control=zenoh.CongestionControl.BLOCK)
         self.pose_pub = {r: session.declare_publisher(keys.pose(self.team, r), **bp)
                          for r in self.engine.robot_ids}
@@ -119,6 +124,8 @@ class _Process:
             self.on_control(s)
         while (s := self.ends.try_recv()) is not None:
             self.on_end(s)
+        if self.ros is not None:
+            self.ros.drain()
         while (s := self.cmds.try_recv()) is not None:
             r = keys.parse_robot(str(s.key_expr))
             if r is None or not self.keys.check(s, agent_role(r)):
@@ -201,16 +208,26 @@ class _Process:
         self.door_pub[door_id].put(msg, attachment=self.keys.tag(
             keys.door(self.team, door_id), msg, ("coordinator", "observer")))
 
-    def publish_robot(self, rid: int) -> None:
-        pose, scan = encode(self.engine.pose_msg(rid)), encode(self.engine.scan_msg(rid))
+    def publish_robot(self, rid: int, clock: bool = True) -> None:
+        """The robot's pose for the team and its sensors for its agent: the team Scan,
+        or with --ros2 its LaserScan and Odometry, then the Clock."""
+        pose = encode(self.engine.pose_msg(rid))
         self.pose_pub[rid].put(pose, attachment=self.keys.tag(
             keys.pose(self.team, rid), pose, ("coordinator", "observer")))
+        if self.ros is not None:
+            self.ros.publish_robot(rid)
+            if clock:
+                self.ros.publish_clock()
+            return
+        scan = encode(self.engine.scan_msg(rid))
         self.scan_pub[rid].put(scan, attachment=self.keys.tag(
             keys.scan(self.team, rid), scan, (agent_role(rid),)))
 
     def publish_tick(self) -> None:
         for rid in self.engine.robot_ids:
-            self.publish_robot(rid)
+            self.publish_robot(rid, clock=False)
+        if self.ros is not None:
+            self.ros.publish_clock()
 
     # ---- the loop ---------------------------------------------------------------
 
@@ -266,8 +283,10 @@ class _Process:
 
 def run_sim(world: World, cfg: SimConfig, stop: threading.Event) -> int:
     """Run worldsim until `stop` is set (or `duration` is simulated); return 0."""
-    with open_session(cfg.zenoh) as session:
+    with open_session(cfg.zenoh) as session, contextlib.ExitStack() as stack:
         proc = _Process(world, cfg, session)
+        if cfg.ros2:
+            _attach_ros(proc, cfg, stack)
         try:
             e = proc.engine
             announce_ready(SENDER, team=cfg.zenoh.team, world=world.name, seed=cfg.engine.seed,
@@ -276,7 +295,19 @@ def run_sim(world: World, cfg: SimConfig, stop: threading.Event) -> int:
                            zid=str(session.zid()))
             proc.run(stop)
         finally:
+            if proc.ros is not None:
+                proc.ros.close()
             proc.close()
             print(f"DROPS worldsim {json.dumps(proc.engine.drops.snapshot(), sort_keys=True)}",
                   flush=True)
     return 0
+
+
+def _attach_ros(proc: _Process, cfg: SimConfig, stack: contextlib.ExitStack) -> None:
+    """--ros2: the robots' router session (ROS tools and agents connect as clients)."""
+    from worldsim.ros2 import RosRobots
+
+    ros = stack.enter_context(open_session(ZenohArgs(
+        team=cfg.zenoh.team, mode="router", listen=cfg.ros_listen or ("tcp/127.0.0.1:7447",),
+        lease_ms=cfg.zenoh.lease_ms)))
+    proc.ros = RosRobots(proc, ros, cfg.ros_domain)

@@ -16,6 +16,18 @@ def configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("--progress-timeout", type=float, default=8.0,
                    help="simulated seconds without progress before an operator fails")
     p.add_argument("--quiet", action="store_true", help="no ACT/EVENT progress lines")
+    ros = p.add_argument_group("ROS 2 body (docs/ros2.md)")
+    ros.add_argument("--body", choices=("worldsim", "ros2"), default="worldsim",
+                     help="drive worldsim's robot (default) or a ROS 2 robot over rmw_zenoh")
+    ros.add_argument("--ros-namespace", default=None, help="the robot's namespace, e.g. /robot1")
+    ros.add_argument("--ros-domain", type=int, default=None, help="ROS_DOMAIN_ID (default 0)")
+    ros.add_argument("--ros-connect", action="append", default=[], metavar="ENDPOINT",
+                     help="the robot's rmw_zenohd (default tcp/127.0.0.1:7447)")
+    ros.add_argument("--ros-config", default=None, metavar="FILE",
+                     help="JSON: topics, pose type, map_to_world, velocity limits "
+                          "(agent.ros2body.RosBodyConfig)")
+    ros.add_argument("--sim-clock", action="store_true",
+                     help="paced by worldsim --ros2's clock (lockstep runs)")
     add_zenoh_args(p)
 
 
@@ -37,5 +49,20 @@ def run(args: argparse.Namespace) -> int:
 
     cfg = AgentConfig(robot=args.robot, zenoh=z, max_speed=args.max_speed,
                       progress_timeout=args.progress_timeout, verbose=not args.quiet,
-                      keys=keyring_for(z.key_file, z.team, agent_role(args.robot)))
+                      keys=keyring_for(z.key_file, z.team, agent_role(args.robot)),
+                      body=args.body, ros=_ros_config(args) if args.body == "ros2" else None)
     return run_agent(cfg, world, stop)
+
+
+def _ros_config(args: argparse.Namespace):
+    """The ROS 2 body's config: --ros-config's file, the flags on top (UsageError)."""
+    from agent.ros2body import RosBodyConfig
+    from shared.errors import UsageError
+
+    try:
+        return RosBodyConfig.load(args.ros_config, namespace=args.ros_namespace,
+                                  domain=args.ros_domain,
+                                  connect=tuple(args.ros_connect) or None,
+                                  sim_clock=args.sim_clock or None)
+    except (OSError, ValueError, TypeError) as e:
+        raise UsageError(f"--ros-config: {e}") from None

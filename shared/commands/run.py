@@ -23,6 +23,9 @@ def configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("--planner", default="game", metavar="NAME",
                    help="the planner every replica runs: game (the paper, default), game-time, "
                         "uncoordinated, greedy, lookahead[-H], optimal, route")
+    p.add_argument("--body", choices=("worldsim", "ros2"), default="worldsim",
+                   help="ros2: worldsim --ros2 and every agent on a ROS 2 body over rmw_zenoh "
+                        "(docs/ros2.md)")
     p.add_argument("--run-dir", default=None, help="run folder (default runs/<time>-<world>)")
     p.add_argument("--timeout", type=float, default=300.0, help="wall seconds before giving up")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
@@ -62,7 +65,8 @@ def run(args: argparse.Namespace) -> int:
                             robots=tuple(r.id for r in world.robots[:n]), run_dir=run_dir,
                             team=args.team, seed=args.seed, rtf=args.rtf, timeout=args.timeout,
                             quiet=args.quiet, record=not args.no_record,
-                            report=not args.no_report, planner=planner))
+                            report=not args.no_report, planner=planner,
+                            body=args.body))
 
 
 def _writable_dir(d: Path) -> Path:

@@ -52,6 +52,13 @@ def configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("--noise", type=float, default=0.0, help="range noise sigma, m (seeded)")
     p.add_argument("--duration", type=float, default=0.0, metavar="S",
                    help="exit after S simulated seconds (0: run until SIGINT/SIGTERM)")
+    ros = p.add_argument_group("ROS 2 (docs/ros2.md)")
+    ros.add_argument("--ros2", action="store_true",
+                     help="every robot a ROS 2 robot over rmw_zenoh (/robot<id>/scan, odom, "
+                          "cmd_vel; /clock), on a router session ROS tools join as clients")
+    ros.add_argument("--ros-listen", action="append", default=[], metavar="ENDPOINT",
+                     help="where the ROS router listens (default tcp/127.0.0.1:7447)")
+    ros.add_argument("--ros-domain", type=int, default=0, help="ROS_DOMAIN_ID (default 0)")
     add_zenoh_args(p)
 
 
@@ -91,5 +98,6 @@ def run(args: argparse.Namespace) -> int:
     z = zenoh_args(args)
     cfg = SimConfig(engine=eng, zenoh=z, rtf=args.rtf or 0.0,
                     grace_ms=args.grace_ms, idle_rtf=args.idle_rtf, duration=args.duration,
-                    keys=keyring_for(z.key_file, z.team, "worldsim"))
+                    keys=keyring_for(z.key_file, z.team, "worldsim"), ros2=args.ros2,
+                    ros_listen=tuple(args.ros_listen), ros_domain=args.ros_domain)
     return run_sim(world, cfg, stop)

@@ -51,6 +51,7 @@ class TeamRun:
     record: bool = True
     report: bool = True
     planner: str = "game"  # the stage inputs' planner field (shared.core.planners.canonical)
+    body: str = "worldsim"  # "ros2": worldsim --ros2, every agent on a ROS 2 body (docs/ros2.md)
 
 
 class Interrupted(KeyboardInterrupt):
@@ -89,7 +90,7 @@ def run_team(cfg: TeamRun, on_line: Callable[[str, str], None] | None = None) ->
     as it arrives (benchmarks time them)."""
     cfg.run_dir.mkdir(parents=True, exist_ok=True)
     print(f"run folder: {cfg.run_dir}", flush=True)
-    ep = [f"tcp/127.0.0.1:{p}" for p in free_ports(3 + len(cfg.robots))]
+    ep = [f"tcp/127.0.0.1:{p}" for p in free_ports(4 + len(cfg.robots))]  # last: ROS router
     # a fresh team secret and run id for every run: each child gets its own role's keys
     kdir = _key_files(cfg)
     progress = _Progress(list(cfg.robots), quiet=cfg.quiet)
@@ -108,7 +109,7 @@ def run_team(cfg: TeamRun, on_line: Callable[[str, str], None] | None = None) ->
                 sup.start(f"agent-{rid}", python_cmd(
                     "agent", "--id", str(rid), "--world", cfg.world_arg, "--listen", ep[3 + i],
                     "--connect", ep[0], "--connect", ep[1], "--team", cfg.team,
-                    "--key-file", str(kdir / f"{agent_role(rid)}.key")))
+                    "--key-file", str(kdir / f"{agent_role(rid)}.key"), *_ros_agent(cfg, rid, ep)))
             for rid in cfg.robots:
                 sup.get(f"agent-{rid}").wait_ready(30)
             _supervise(sup, co, cfg, t0 + cfg.timeout)
@@ -129,8 +130,9 @@ def _key_files(cfg: TeamRun) -> Path:
 def _start_sim(sup: Supervisor, cfg: TeamRun, ep: list[str], kdir: Path):
     n, team = str(len(cfg.robots)), ["--team", cfg.team]
     timing = ["--rtf", str(cfg.rtf)] if cfg.rtf is not None else ["--lockstep"]
+    ros = ["--ros2", "--ros-listen", ep[-1]] if cfg.body == "ros2" else []
     sup.start("worldsim", python_cmd("worldsim", "--world", cfg.world_arg, "--seed",
-                                     str(cfg.seed), "--robots", n, *timing,
+                                     str(cfg.seed), "--robots", n, *timing, *ros,
                                      "--listen", ep[0], *team,
                                      "--key-file", str(kdir / "worldsim.key"))).wait_ready(30)
     co = sup.start("coordinator", python_cmd(
@@ -140,6 +142,15 @@ def _start_sim(sup: Supervisor, cfg: TeamRun, ep: list[str], kdir: Path):
         "--key-file", str(kdir / "coordinator.key")))
     co.wait_ready(30)
     return co
+
+
+def _ros_agent(cfg: TeamRun, rid: int, ep: list[str]) -> list[str]:
+    """An agent's ROS 2 body flags: a client of worldsim's ROS router, its robot's
+    namespace, paced by the sim clock (worldsim.ros2)."""
+    if cfg.body != "ros2":
+        return []
+    return ["--body", "ros2", "--ros-namespace", f"/robot{rid}", "--ros-connect", ep[-1],
+            "--sim-clock"]
 
 
 @contextmanager

@@ -175,12 +175,13 @@ class Node:
     off the network thread); `take(sample, type)` decodes one: (message, seq, gid) or
     DecodeError."""
 
-    def __init__(self, session, domain: int, namespace: str, name: str, humble: bool = False):
+    def __init__(self, session, domain: int, namespace: str, name: str, humble: bool = False,
+                 node_id: int = 0):
         self.session, self.domain, self.humble = session, domain, humble
         self.namespace = "/" + namespace.strip("/") if namespace.strip("/") else "/"
-        self.name, self.node_id = name, 0
+        self.name, self.node_id = name, node_id
         self.zid = str(session.zid())
-        self._next = 0
+        self._next = node_id * 1000  # entity ids are unique in the session
         self._ents: list = []
         self._ents.append(session.liveliness().declare_token(
             node_token(domain, self.zid, self.node_id, self.namespace, name)))
@@ -197,14 +198,16 @@ class Node:
         self._ents.append(pub)
         return pub
 
-    def subscribe(self, topic: str, ros_type: str, sink) -> str:
+    def subscribe(self, topic: str, ros_type: str, sink):
+        """A subscription delivering into `sink` (a callback or a channel); the subscriber."""
         fq = self.topic(topic)
-        key = data_key(self.domain, fq, ros_type, self.humble)
-        self._ents.append(self.session.declare_subscriber(key, sink))
+        sub = self.session.declare_subscriber(data_key(self.domain, fq, ros_type, self.humble),
+                                              sink)
+        self._ents.append(sub)
         self._ents.append(self.session.liveliness().declare_token(entity_token(
             self.domain, self.zid, self.node_id, self._entity_id(), "MS", self.namespace,
             self.name, fq, ros_type, qos_string(), self.humble)))
-        return key
+        return sub
 
     @staticmethod
     def take(sample, ros_type: str):
