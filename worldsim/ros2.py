@@ -12,7 +12,8 @@ Pacing (docs/ros2.md): after the ROS messages of tick T, the team's `Clock` (tic
 the stage the cmds announced) goes to the agents; an agent answers with its Twist and an
 `Ack` naming the Twist's sequence number, and the Twist so acknowledged is the robot's
 command for tick T, so a lockstep run is the same every time. A robot without a live
-agent obeys any Twist at once (teleop, ros2 topic pub).
+agent, and any robot in a paced run (--rtf), obeys every Twist at once (teleop, ros2
+topic pub, an agent on wall time).
 """
 
 from __future__ import annotations
@@ -82,6 +83,7 @@ class RosRobots:
         """Take every Twist and Ack; apply the acknowledged Twists (or, for a robot with
         no live agent, any Twist at once)."""
         eng = self.eng
+        by_ack = eng.cfg.lockstep  # paced: every Twist is obeyed at once, acks are moot
         for rid, sub in self.cmd_sub.items():
             while (s := sub.try_recv()) is not None:
                 try:
@@ -90,7 +92,7 @@ class RosRobots:
                     eng.drops.drop("ros:cmd_vel")
                     continue
                 vw = (float(msg.linear.x), float(msg.angular.z))
-                if rid not in self.p.live:
+                if not by_ack or rid not in self.p.live:
                     self._apply(Cmd(str(rid), rid, eng.tick, *vw))
                     continue
                 tw = self.twists[rid]
@@ -100,6 +102,8 @@ class RosRobots:
         while (s := self.acks.try_recv()) is not None:
             self._take_ack(s)
         for rid, acks in self.pending.items():
+            if not by_ack:
+                acks.clear()
             while acks and acks[0].seq in self.twists[rid]:
                 a = acks.pop(0)
                 v, w = self.twists[rid].pop(a.seq)

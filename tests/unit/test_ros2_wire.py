@@ -1,0 +1,91 @@
+"""shared.wire.ros2: rmw_zenoh's keys, tokens, attachments and CDR (docs/ros2.md)."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from shared.wire.messages import Ack, Clock, DecodeError, decode, encode
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def test_an_agent_on_the_worldsim_body_never_imports_rosbags():
+    code = ("import sys\n"
+            "from agent.node import AgentConfig, Agent, run_agent\n"
+            "from agent.body import make_body\n"
+            "from shared.wire.transport import ZenohArgs\n"
+            "from tests.integration.inprocess import _Session\n"
+            "from shared.wire.messages import DropCounter\n"
+            "import shared.commands.agent, worldsim.sim\n"
+            "b = make_body(AgentConfig(1, ZenohArgs()), None, _Session(), DropCounter())\n"
+            "b.command(0, 0.0, 0.0, 0, 0)\n"
+            "bad = sorted(m for m in sys.modules if m.split('.')[0] in "
+            "('rosbags', 'zenoh_ros2_sdk') or m in ('agent.ros2body', 'shared.wire.ros2'))\n"
+            "print(type(b).__name__, bad)\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         cwd=ROOT, timeout=60)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.split() == ["WorldsimBody", "[]"]
+
+
+pytest.importorskip("rosbags")
+from shared.wire import ros2  # noqa: E402
+
+
+def test_data_keys_and_tokens_follow_rmw_zenoh():
+    h = ros2.type_hash(ros2.TWIST)
+    assert h.startswith("RIHS01_") and len(h) == 7 + 64
+    assert ros2.data_key(0, "/robot1/cmd_vel", ros2.TWIST) == \
+        f"0/robot1/cmd_vel/geometry_msgs::msg::dds_::Twist_/{h}"
+    assert ros2.data_key(3, "/scan", ros2.LASER_SCAN, humble=True) == \
+        "3/scan/sensor_msgs::msg::dds_::LaserScan_/TypeHashNotSupported"
+    assert ros2.fq_name("/robot1", "scan") == "/robot1/scan"
+    assert ros2.fq_name("/", "scan") == "/scan" and ros2.fq_name("/robot1", "/clock") == "/clock"
+    assert ros2.node_token(0, "abc", 0, "/robot1", "nashteam_agent") == \
+        "@ros2_lv/0/abc/0/0/NN/%/%robot1/nashteam_agent"
+    tok = ros2.entity_token(0, "abc", 0, 2, "MS", "/robot1", "n", "/robot1/scan",
+                            ros2.LASER_SCAN, ros2.qos_string())
+    assert tok.endswith(f"/MS/%/%robot1/n/%robot1%scan/sensor_msgs::msg::dds_::LaserScan_/"
+                        f"{ros2.type_hash(ros2.LASER_SCAN)}/::,10:,:,:,,")
+    got = ros2.parse_token(tok)
+    assert (got["kind"], got["namespace"], got["topic"], got["entity_id"]) == \
+        ("MS", "/robot1", "/robot1/scan", "2")
+    assert ros2.parse_token("nashteam/t/alive/agent/1") is None
+
+
+def test_the_attachment_is_33_bytes_and_a_bad_one_is_refused():
+    gid = bytes(range(16))
+    att = ros2.pack_attachment(7, 123456789, gid)
+    assert len(att) == 33 and att[16] == 16
+    assert ros2.parse_attachment(att) == (7, 123456789, gid)
+    for bad in (None, b"", att[:-1], att[:16] + b"\x0f" + att[17:]):
+        with pytest.raises(DecodeError):
+            ros2.parse_attachment(bad)
+
+
+def test_cdr_round_trips_and_garbage_raises_decode_error():
+    m = ros2.odometry(12.35, "map", "robot1/base_link", 1.5, -2.25, 3.0, 0.2, -0.1)
+    raw = ros2.encode(m, ros2.ODOMETRY)
+    assert raw[:2] == b"\x00\x01"  # CDR, little endian
+    x, y, th, st = ros2.planar_pose(ros2.decode(raw, ros2.ODOMETRY))
+    assert (x, y, st) == (1.5, -2.25, 12_350_000_000) and th == pytest.approx(3.0)
+    for bad in (b"", b"\x00\x01\x00\x00", raw[:40], b"\x07" + raw[1:], b"x" * (2 << 20)):
+        with pytest.raises(DecodeError):
+            ros2.decode(bad, ros2.ODOMETRY)
+    s = ros2.laser_scan(0.05, "f", [1.0] * 8, 4.0)
+    back = ros2.decode(ros2.encode(s, ros2.LASER_SCAN), ros2.LASER_SCAN)
+    assert list(back.ranges) == [1.0] * 8 and back.angle_increment == pytest.approx(0.785398, 1e-6)
+
+
+def test_clock_and_ack_messages_validate():
+    c = decode(encode(Clock("worldsim", 5, 0.25, 1, 3, "")), Clock)
+    assert (c.tick, c.t, c.epoch, c.stage) == (5, 0.25, 1, 3)
+    assert decode(encode(Ack("2", 2, 5, 9, 1, 3)), Ack).seq == 9
+    with pytest.raises(DecodeError):
+        decode(encode(Ack("1", 2, 5, 9)), Ack)  # sent for another robot
+    with pytest.raises(DecodeError):
+        decode(encode(Ack("2", 2, 5, -1)), Ack)
