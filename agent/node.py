@@ -94,6 +94,9 @@ class Agent:
         self.drops = DropCounter()
         self.held = _Held()
         self.pending: tuple[int, _Held] | None = None  # (tick it was built at, plan)
+        # a pending stage overtaken, before the scan after its tick, by a stage of a later
+        # tick: still the one to act on at that scan (stages of consecutive ticks)
+        self.due: tuple[int, _Held] | None = None
         self.visited: set[str] = set()
         self.vertex: int | None = None
         self.odo = _Odometry()
@@ -156,6 +159,8 @@ class Agent:
             nxt.bodies = tuple(b.position for b in stage.bodies)
             self._check_trapped(stage, me.vertex)
         nxt.plan_ms = (time.perf_counter() - t0) * 1000.0
+        if self.pending is not None and self.pending[0] < msg.tick:
+            self.due = self.pending
         self.pending = (msg.tick, nxt)
         self.publish_status(nxt)
         if self.cfg.verbose:
@@ -209,8 +214,12 @@ class Agent:
 
     def _commit(self) -> None:
         """Act on the pending stage: switch operator unless the action carries on."""
-        _, nxt = self.pending
-        self.pending = None
+        if self.pending is not None and self._t_scan > self.pending[0]:
+            _, nxt = self.pending
+            self.pending = self.due = None
+        else:  # the overtaken stage's scan: act on it, the newer one stays pending
+            _, nxt = self.due
+            self.due = None
         h = self.held
         carried = (nxt.action == h.action and nxt.vertex == h.vertex and not h.reported
                    and not self._restart_op)
@@ -225,6 +234,7 @@ class Agent:
 
     _pose: tuple[float, float, float] = (0.0, 0.0, 0.0)
     _t: float = 0.0
+    _t_scan: int = -1  # the tick of the scan being handled
 
     def vertex_id(self) -> str:
         return self.model.ids[self.vertex] if self.vertex is not None else ""
@@ -248,7 +258,9 @@ class Agent:
         if not self.model.is_door(v) and self.model.ids[v] in self.world.goal:
             self.visited.add(self.model.ids[v])
         self._odometry(Point(scan.x, scan.y))
-        if self.pending is not None and scan.tick > self.pending[0]:
+        self._t_scan = scan.tick
+        if (self.pending is not None and scan.tick > self.pending[0]) or \
+                (self.due is not None and scan.tick > self.due[0]):
             self._commit()
         if self.stale is not None:
             self._send_cmd(scan.tick, 0.0, 0.0)
@@ -503,10 +515,14 @@ def _check_stage(stage: StageInput, world: World) -> None:
 
 def _newest_stage(agent: Agent, payloads: list[bytes]) -> None:
     """Plan the newest valid stage of a burst (e.g. those buffered while this process was
-    frozen); the older ones are superseded and counted, never planned or published."""
+    frozen), and the one before it first: it may be of an earlier tick, to act on at the
+    scan after that tick (Agent.due). The older ones are superseded and counted, never
+    planned or published."""
+    if len(payloads) > 1:
+        agent.handle_stage(payloads[-2])
     for i in range(len(payloads) - 1, -1, -1):
         if agent.handle_stage(payloads[i]):
-            if i:
+            if i > 1:
                 agent.drops.drop("stage-superseded")
             break
     payloads.clear()

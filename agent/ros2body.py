@@ -76,6 +76,10 @@ def fold_rays(ranges, angle_min: float, increment: float, range_min: float,
     each the nearest valid ray within `window` of its bearing (always the ray nearest
     its bearing); invalid rays (NaN, inf, outside [range_min, range_max]) read `cap`."""
     n = len(ranges)
+    if n == N_RANGERS and angle_min == 0.0 and window == 0.0 and offset == 0.0 and \
+            abs(increment - 2.0 * math.pi / N_RANGERS) < 1e-6:  # one ray a ranger (worldsim)
+        return tuple(min(float(r), cap) if math.isfinite(r) and range_min <= r <= range_max
+                     else cap for r in ranges)
     out = []
     for k in range(N_RANGERS):
         bearing = k * 2.0 * math.pi / N_RANGERS
@@ -118,7 +122,7 @@ class Ros2Body:
     def __init__(self, cfg, model, team_session, drops):
         self.cfg, self.rc, self.model, self.drops = cfg, cfg.ros, model, drops
         self.team_s = team_session
-        self.kinds = ("ros-scan", "ros-pose", "clock")
+        self.kinds = ("ros", "ros-scan", "ros-pose", "clock")
         self.s = open_session(ZenohArgs(team=cfg.zenoh.team, mode="client",
                                         connect=tuple(self.rc.connect),
                                         lease_ms=cfg.zenoh.lease_ms))
@@ -136,12 +140,30 @@ class Ros2Body:
         self.team_alive = True
 
     def declare(self, inbox) -> None:
-        self.node.subscribe(self.rc.scan_topic, ros2.LASER_SCAN, inbox.sink("ros-scan"))
-        self.node.subscribe(self.rc.pose_topic, self.pose_type, inbox.sink("ros-pose"))
-        if self.rc.sim_clock:
+        rc, node = self.rc, self.node
+        self.by_key = {node.key(rc.scan_topic, ros2.LASER_SCAN): "ros-scan",
+                       node.key(rc.pose_topic, self.pose_type): "ros-pose"}
+        ns = f"{rc.domain}/{node.namespace.strip('/')}/"
+        if rc.sim_clock and node.namespace != "/" and all(k.startswith(ns) for k in self.by_key):
+            # worldsim's namespaces hold just scan, odom and cmd_vel: one subscriber (one
+            # callback thread) for both inputs; a real robot's also carry images and more
+            import zenoh
+
+            node.announce(rc.scan_topic, ros2.LASER_SCAN)
+            node.announce(rc.pose_topic, self.pose_type)
+            self.s.declare_subscriber(ns + "**", inbox.sink("ros"),
+                                      allowed_origin=zenoh.Locality.REMOTE)
+        else:
+            node.subscribe(rc.scan_topic, ros2.LASER_SCAN, inbox.sink("ros-scan"))
+            node.subscribe(rc.pose_topic, self.pose_type, inbox.sink("ros-pose"))
+        if rc.sim_clock:
             self.team_s.declare_subscriber(keys.clock(self.cfg.zenoh.team), inbox.sink("clock"))
 
     def take(self, kind: str, sample) -> Scan | None:
+        if kind == "ros":
+            kind = self.by_key.get(str(sample.key_expr), "")
+            if not kind:
+                return None  # another topic of the namespace (someone's cmd_vel)
         try:
             if kind == "clock":
                 self._take_clock(sample)

@@ -40,13 +40,17 @@ class RosRobots:
 
     def __init__(self, proc, session, domain: int = 0, humble: bool = False):
         self.p, self.eng, self.s = proc, proc.engine, session
-        self.nodes, self.scan_pub, self.odom_pub, self.cmd_sub = {}, {}, {}, {}
+        self.nodes, self.scan_pub, self.odom_pub, self.by_key = {}, {}, {}, {}
         for i, rid in enumerate(self.eng.robot_ids):
             n = ros2.Node(session, domain, namespace(rid), "worldsim", humble, node_id=i + 1)
             self.nodes[rid] = n
             self.scan_pub[rid] = n.publisher("scan", ros2.LASER_SCAN)
             self.odom_pub[rid] = n.publisher("odom", ros2.ODOMETRY)
-            self.cmd_sub[rid] = n.subscribe("cmd_vel", ros2.TWIST, FifoChannel(1024))
+            n.announce("cmd_vel", ros2.TWIST)
+            self.by_key[n.key("cmd_vel", ros2.TWIST)] = rid
+        # every robot's cmd_vel through one subscriber: one channel to poll, not one a robot
+        self.cmd_sub = session.declare_subscriber(ros2.data_key(
+            domain, "/*/cmd_vel", ros2.TWIST, humble), FifoChannel(4096))
         self.clock_node = ros2.Node(session, domain, "/", "worldsim_clock", humble, node_id=0)
         self.clock_pub = self.clock_node.publisher("/clock", ros2.CLOCK)
         team = proc.team
@@ -84,21 +88,23 @@ class RosRobots:
         no live agent, any Twist at once)."""
         eng = self.eng
         by_ack = eng.cfg.lockstep  # paced: every Twist is obeyed at once, acks are moot
-        for rid, sub in self.cmd_sub.items():
-            while (s := sub.try_recv()) is not None:
-                try:
-                    msg, seq, _ = ros2.Node.take(s, ros2.TWIST)
-                except DecodeError:
-                    eng.drops.drop("ros:cmd_vel")
-                    continue
-                vw = (float(msg.linear.x), float(msg.angular.z))
-                if not by_ack or rid not in self.p.live:
-                    self._apply(Cmd(str(rid), rid, eng.tick, *vw))
-                    continue
-                tw = self.twists[rid]
-                tw[seq] = vw
-                while len(tw) > _KEEP:
-                    tw.pop(next(iter(tw)))
+        while (s := self.cmd_sub.try_recv()) is not None:
+            rid = self.by_key.get(str(s.key_expr))
+            if rid is None:
+                continue  # another namespace's cmd_vel: not one of our robots
+            try:
+                msg, seq, _ = ros2.Node.take(s, ros2.TWIST)
+            except DecodeError:
+                eng.drops.drop("ros:cmd_vel")
+                continue
+            vw = (float(msg.linear.x), float(msg.angular.z))
+            if not by_ack or rid not in self.p.live:
+                self._apply(Cmd(str(rid), rid, eng.tick, *vw))
+                continue
+            tw = self.twists[rid]
+            tw[seq] = vw
+            while len(tw) > _KEEP:
+                tw.pop(next(iter(tw)))
         while (s := self.acks.try_recv()) is not None:
             self._take_ack(s)
         for rid, acks in self.pending.items():
@@ -129,7 +135,7 @@ class RosRobots:
             self.eng.drops.drop(why)
 
     def close(self) -> None:
-        for ent in (self.acks, self.team_clock):
+        for ent in (self.acks, self.team_clock, self.cmd_sub):
             with contextlib.suppress(Exception):
                 ent.undeclare()
         for n in (*self.nodes.values(), self.clock_node):

@@ -200,14 +200,20 @@ class Node:
 
     def subscribe(self, topic: str, ros_type: str, sink):
         """A subscription delivering into `sink` (a callback or a channel); the subscriber."""
-        fq = self.topic(topic)
-        sub = self.session.declare_subscriber(data_key(self.domain, fq, ros_type, self.humble),
-                                              sink)
+        sub = self.session.declare_subscriber(self.key(topic, ros_type), sink)
         self._ents.append(sub)
+        self.announce(topic, ros_type)
+        return sub
+
+    def key(self, topic: str, ros_type: str) -> str:
+        return data_key(self.domain, self.topic(topic), ros_type, self.humble)
+
+    def announce(self, topic: str, ros_type: str) -> None:
+        """The MS token of a subscription whose samples arrive through a shared
+        (wildcard) subscriber: in the graph it is a subscription like any other."""
         self._ents.append(self.session.liveliness().declare_token(entity_token(
             self.domain, self.zid, self.node_id, self._entity_id(), "MS", self.namespace,
-            self.name, fq, ros_type, qos_string(), self.humble)))
-        return sub
+            self.name, self.topic(topic), ros_type, qos_string(), self.humble)))
 
     @staticmethod
     def take(sample, ros_type: str):
@@ -262,11 +268,18 @@ def _pose(x: float, y: float, theta: float):
                                                       w=math.cos(theta / 2)))
 
 
-def odometry(t: float, frame: str, child: str, x: float, y: float, theta: float,
-             vel: float = 0.0, omega: float = 0.0):
+@lru_cache(maxsize=1)
+def _no_covariance():
     import numpy as np
 
-    T, cov = typestore().types, np.zeros(36, dtype=np.float64)
+    z = np.zeros(36, dtype=np.float64)
+    z.flags.writeable = False
+    return z
+
+
+def odometry(t: float, frame: str, child: str, x: float, y: float, theta: float,
+             vel: float = 0.0, omega: float = 0.0):
+    T, cov = typestore().types, _no_covariance()
     return T[ODOMETRY](
         header=_header(t, frame), child_frame_id=child,
         pose=T["geometry_msgs/msg/PoseWithCovariance"](pose=_pose(x, y, theta), covariance=cov),

@@ -63,6 +63,15 @@ def test_every_replica_agrees_with_the_logged_stage_digests(ros_run):
         assert len({s for _, s in per_robot.values()}) == 1, sid
 
 
+@pytest.mark.timeout(400)
+def test_the_ros2_run_is_the_native_run(ros_run, paper_run):
+    """Same stages, same digests: the ROS path changes the transport, not the run (the
+    ranges' float32 and the yaw's quaternion round trip vanish in the quantised inputs)."""
+    def digests(rd):
+        return [r["digest"] for r in replay(rd / "stages.log").records if r.get("type") == "stage"]
+    assert digests(ros_run[0]) == digests(paper_run)
+
+
 @pytest.mark.timeout(240)
 def test_scans_and_commands_went_over_ros2_and_nothing_was_malformed(ros_run):
     rd, out = ros_run
