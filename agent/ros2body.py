@@ -8,9 +8,10 @@ from the map frame into the world's by `map_to_world`), and publishes cmd_vel Tw
 clamped to the configured limits.
 
 Real robots run on wall time: every LaserScan (once a pose is known) is one tick.
-Against worldsim --ros2 (`sim_clock`) the body joins the LaserScan and pose stamped
-`t` with the team's Clock of that tick, and acknowledges each Twist on the team's Ack
-key, so the lockstep run is the same every time (docs/ros2.md, "Pacing").
+Against worldsim --ros2 (`sim_clock`) a scan is the LaserScan and pose stamped t, its
+tick t times the Clock's rate, its stage the Clock's; the Twist answering it carries t
+as its attachment timestamp, after an Ack when the agent acts under a newer stage, so
+the lockstep run is the same every time (docs/ros2.md, "Pacing").
 
 Safety: a zero Twist on close (exit, stop), while the team's coordinator is gone, on a
 stale stage (the agent stops the robot), and for a scan whose pose is outside the map.
@@ -23,7 +24,7 @@ import json
 import math
 from dataclasses import dataclass, fields, replace
 
-from shared.wire import keys, ros2
+from shared.wire import ros2
 from shared.wire.messages import Ack, Clock, DecodeError, Scan, decode, encode
 from shared.wire.transport import ZenohArgs, open_session
 
@@ -126,38 +127,43 @@ class Ros2Body:
         self.s = open_session(ZenohArgs(team=cfg.zenoh.team, mode="client",
                                         connect=tuple(self.rc.connect),
                                         lease_ms=cfg.zenoh.lease_ms))
+        ros2.warm()
         self.node = ros2.Node(self.s, self.rc.domain, self.rc.namespace, self.rc.node,
                               self.rc.humble)
         self.pose_type = ros2.ODOMETRY if self.rc.pose_type == "odometry" else ros2.POSE_COV
         self.cmd_pub = self.node.publisher(self.rc.cmd_topic, ros2.TWIST)
-        self.ack_pub = team_session.declare_publisher(keys.ack(cfg.zenoh.team, cfg.robot),
-                                                      express=True)
+        self.ack_pub = self.s.declare_publisher(
+            ros2.sim_key(self.rc.domain, self.node.namespace, "ack"), express=True)
         self.scan_msg = None  # (stamp ns, 8 ranges)
         self.pose = None  # (stamp ns, x, y, theta) in the world's frame
         self.clock: Clock | None = None
+        self.emitted = -1  # the stamp of the last sim-clock scan
         self.vertex: int | None = None
         self.ticks = 0
+        self.last_tick = 0  # the tick of the last command
         self.team_alive = True
 
     def declare(self, inbox) -> None:
         rc, node = self.rc, self.node
+        clock = ros2.sim_key(rc.domain, node.namespace, "clock")
         self.by_key = {node.key(rc.scan_topic, ros2.LASER_SCAN): "ros-scan",
-                       node.key(rc.pose_topic, self.pose_type): "ros-pose"}
+                       node.key(rc.pose_topic, self.pose_type): "ros-pose", clock: "clock"}
         ns = f"{rc.domain}/{node.namespace.strip('/')}/"
         if rc.sim_clock and node.namespace != "/" and all(k.startswith(ns) for k in self.by_key):
-            # worldsim's namespaces hold just scan, odom and cmd_vel: one subscriber (one
-            # callback thread) for both inputs; a real robot's also carry images and more
+            # worldsim's namespaces hold just scan, odom, cmd_vel and the pacing keys: one
+            # subscriber, so the Clock keeps its place before its tick's scan (a real
+            # robot's namespace carries images and more: one subscriber a topic there)
             import zenoh
 
             node.announce(rc.scan_topic, ros2.LASER_SCAN)
             node.announce(rc.pose_topic, self.pose_type)
             self.s.declare_subscriber(ns + "**", inbox.sink("ros"),
                                       allowed_origin=zenoh.Locality.REMOTE)
-        else:
-            node.subscribe(rc.scan_topic, ros2.LASER_SCAN, inbox.sink("ros-scan"))
-            node.subscribe(rc.pose_topic, self.pose_type, inbox.sink("ros-pose"))
+            return
+        node.subscribe(rc.scan_topic, ros2.LASER_SCAN, inbox.sink("ros-scan"))
+        node.subscribe(rc.pose_topic, self.pose_type, inbox.sink("ros-pose"))
         if rc.sim_clock:
-            self.team_s.declare_subscriber(keys.clock(self.cfg.zenoh.team), inbox.sink("clock"))
+            self.s.declare_subscriber(clock, inbox.sink("clock"))
 
     def take(self, kind: str, sample) -> Scan | None:
         if kind == "ros":
@@ -201,15 +207,14 @@ class Ros2Body:
         return self._scan(self.ticks, st / 1e9, self.scan_msg[1], self.pose[1:])
 
     def _scan_sim(self) -> Scan | None:
-        """Sim-clock pacing: the scan, pose and Clock of one tick, once all three are in."""
+        """Sim-clock pacing: the LaserScan and pose of one stamp, once both are in, under
+        the newest Clock (sent before its tick's sensors)."""
         c, sc, p = self.clock, self.scan_msg, self.pose
-        if c is None or sc is None or p is None:
+        if c is None or sc is None or p is None or sc[0] != p[0] or sc[0] == self.emitted:
             return None
-        want = ros2.stamp_ns(ros2.stamp(c.t))
-        if sc[0] != want or p[0] != want:
-            return None
-        self.clock = None  # one scan per tick
-        return self._scan(c.tick, c.t, sc[1], p[1:], c.epoch, c.stage, c.ended)
+        self.emitted = sc[0]
+        tick = round(sc[0] * c.hz / 1e9)
+        return self._scan(tick, sc[0] / 1e9, sc[1], p[1:], c.epoch, c.stage, c.ended)
 
     def _scan(self, tick, t, ranges, pose, epoch=0, stage=0, ended="") -> Scan:
         x, y, th = pose
@@ -222,20 +227,33 @@ class Ros2Body:
         if not self.team_alive:
             vel = omega = 0.0
         v, w = clamp(vel, omega, self.rc.max_linear, self.rc.max_angular)
-        seq = self.cmd_pub.put(ros2.twist(v, w))
-        if self.rc.sim_clock:
-            payload = encode(Ack(str(self.cfg.robot), self.cfg.robot, tick, seq, epoch, stage))
+        c = self.clock if self.rc.sim_clock else None
+        self.last_tick = tick
+        if c is None:
+            self.cmd_pub.put(ros2.twist(v, w))
+            return
+        if (epoch, stage) > (c.epoch, c.stage):  # news for the world: say so first
+            payload = encode(Ack(str(self.cfg.robot), self.cfg.robot, tick,
+                                 self.cmd_pub.seq + 1, epoch, stage))
             self.ack_pub.put(payload, attachment=self.cfg.keys.tag(
                 str(self.ack_pub.key_expr), payload, ("worldsim",)))
+        self.cmd_pub.put(ros2.twist(v, w), ts_ns=round(tick * 1e9 / c.hz))
+
+    def _stop(self) -> None:
+        """A zero Twist (on the sim clock: stamped as the answer to the last tick, as the
+        worldsim body's stop is a Cmd for it, so the simulator takes it)."""
+        c = self.clock if self.rc.sim_clock else None
+        ts = None if c is None else round(self.last_tick * 1e9 / c.hz)
+        self.cmd_pub.put(ros2.twist(0.0, 0.0), ts_ns=ts)
 
     def team(self, alive: bool) -> None:
         self.team_alive = alive
         if not alive:
-            self.cmd_pub.put(ros2.twist(0.0, 0.0))
+            self._stop()
 
     def close(self) -> None:
         try:
-            self.cmd_pub.put(ros2.twist(0.0, 0.0))
+            self._stop()
         finally:
             self.node.close()
             self.s.close()

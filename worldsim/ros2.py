@@ -8,27 +8,28 @@ Node `worldsim_clock` publishes `/clock` (rosgraph_msgs/Clock) every tick for RO
 on sim time. The ROS session is a router (the robots' rmw_zenohd) that ROS tools and the
 agents' ROS sessions join as clients.
 
-Pacing (docs/ros2.md): after the ROS messages of tick T, the team's `Clock` (tick, t, and
-the stage the cmds announced) goes to the agents; an agent answers with its Twist and an
-`Ack` naming the Twist's sequence number, and the Twist so acknowledged is the robot's
-command for tick T, so a lockstep run is the same every time. A robot without a live
-agent, and any robot in a paced run (--rtf), obeys every Twist at once (teleop, ros2
-topic pub, an agent on wall time).
+Pacing (docs/ros2.md): beside each robot's topics, on the same session so that order
+holds, `<domain>/<ns>/_nashteam/clock` carries a `Clock` (the stage the commands
+announced, the run's end, the tick rate) whenever it changes, before that tick's
+LaserScan; an agent on the sim clock answers the scan stamped t with a Twist whose
+attachment timestamp is t, preceded by an `Ack` on `.../_nashteam/ack` when it acts under
+a newer stage. The Twist is the robot's command for the tick of t, so a lockstep run is
+the same every time. A robot without a live agent, and any robot in a paced run (--rtf),
+obeys every Twist at once (teleop, ros2 topic pub, an agent on wall time).
 """
 
 from __future__ import annotations
 
 import contextlib
+import time
 
 from zenoh.handlers import FifoChannel
 
-from shared.wire import keys, ros2
+from shared.wire import ros2
 from shared.wire.auth import agent_role
 from shared.wire.messages import Ack, Clock, Cmd, DecodeError, decode, encode
 
 __all__ = ["RosRobots", "namespace"]
-
-_KEEP = 64  # twists remembered per robot for their acks
 
 
 def namespace(rid: int) -> str:
@@ -36,34 +37,48 @@ def namespace(rid: int) -> str:
 
 
 class RosRobots:
-    """The engine's robots on a ROS session; `drain` feeds acknowledged Twists to it."""
+    """The engine's robots on a ROS session; `drain` feeds their Twists to the engine."""
 
     def __init__(self, proc, session, domain: int = 0, humble: bool = False):
         self.p, self.eng, self.s = proc, proc.engine, session
-        self.nodes, self.scan_pub, self.odom_pub, self.by_key = {}, {}, {}, {}
+        ros2.warm()
+        self.nodes, self.scan_pub, self.odom_pub, self.clock_pub = {}, {}, {}, {}
+        self.by_key: dict[str, tuple[int, str]] = {}  # key -> (robot, "cmd" | "ack")
         for i, rid in enumerate(self.eng.robot_ids):
-            n = ros2.Node(session, domain, namespace(rid), "worldsim", humble, node_id=i + 1)
+            ns = namespace(rid)
+            n = ros2.Node(session, domain, ns, "worldsim", humble, node_id=i + 1)
             self.nodes[rid] = n
             self.scan_pub[rid] = n.publisher("scan", ros2.LASER_SCAN)
             self.odom_pub[rid] = n.publisher("odom", ros2.ODOMETRY)
             n.announce("cmd_vel", ros2.TWIST)
-            self.by_key[n.key("cmd_vel", ros2.TWIST)] = rid
-        # every robot's cmd_vel through one subscriber: one channel to poll, not one a robot
-        self.cmd_sub = session.declare_subscriber(ros2.data_key(
-            domain, "/*/cmd_vel", ros2.TWIST, humble), FifoChannel(4096))
-        self.clock_node = ros2.Node(session, domain, "/", "worldsim_clock", humble, node_id=0)
-        self.clock_pub = self.clock_node.publisher("/clock", ros2.CLOCK)
-        team = proc.team
-        self.team_clock = proc.s.declare_publisher(keys.clock(team), express=True)
-        self.acks = proc.s.declare_subscriber(keys.all_acks(team), FifoChannel(1024))
-        self.readers = tuple(agent_role(r) for r in self.eng.robot_ids)
-        self.twists: dict[int, dict[int, tuple[float, float]]] = {r: {} for r in self.nodes}
-        self.pending: dict[int, list[Ack]] = {r: [] for r in self.nodes}
+            self.by_key[n.key("cmd_vel", ros2.TWIST)] = (rid, "cmd")
+            self.by_key[ros2.sim_key(domain, ns, "ack")] = (rid, "ack")
+            self.clock_pub[rid] = session.declare_publisher(ros2.sim_key(domain, ns, "clock"),
+                                                            express=True)
+        # every robot's cmd_vel and acks through one subscriber, in the order they came
+        import zenoh
+
+        self.sub = session.declare_subscriber(f"{domain}/*/**", FifoChannel(4096),
+                                              allowed_origin=zenoh.Locality.REMOTE)
+        self.time_node = ros2.Node(session, domain, "/", "worldsim_clock", humble, node_id=0)
+        self.time_pub = self.time_node.publisher("/clock", ros2.CLOCK)
+        self.announced: tuple | None = None  # the Clock contents last sent to all
+        # robots not yet known to hold the newest Clock: the tick it was first sent at (it
+        # is sent again every tick until a Twist of that tick or later shows it arrived;
+        # a subscription that was not there yet has missed it)
+        self.unconfirmed: dict[int, int] = {}
+        self.acks: dict[int, Ack] = {}  # each robot's last ack
+        self.resent = 0.0
 
     # ---- out --------------------------------------------------------------------
 
-    def publish_robot(self, rid: int) -> None:
+    def publish_robot(self, rid: int, clock: bool = False) -> None:
+        """Robot rid's sensors of this tick (its Clock first, when asked: a join)."""
         eng = self.eng
+        if clock:
+            self.unconfirmed.setdefault(rid, eng.tick)
+        if rid in self.unconfirmed:
+            self._clock(rid)
         x, y, th = eng.physics.pose(rid)
         vel, om = eng.physics.velocity(rid)
         t, rng = eng.t, eng.physics.ranges(rid)
@@ -72,62 +87,81 @@ class RosRobots:
         self.odom_pub[rid].put(ros2.odometry(t, "map", f"robot{rid}/base_link", x, y, th,
                                              vel, om))
 
-    def publish_clock(self) -> None:
-        """/clock for ROS tools and the team's Clock for the agents (after the sensors)."""
+    def publish_tick(self) -> None:
+        """/clock; every robot's Clock if what it says changed; every robot's sensors."""
         eng = self.eng
-        self.clock_pub.put(ros2.clock(eng.t))
+        self.time_pub.put(ros2.clock(eng.t))
+        now = (eng.epoch_stage, eng.ended)
+        if now != self.announced:
+            self.announced = now
+            self.unconfirmed = dict.fromkeys(eng.robot_ids, eng.tick)
+        for rid in eng.robot_ids:
+            self.publish_robot(rid)
+
+    def _clock(self, rid: int) -> None:
+        eng = self.eng
         e, s = eng.epoch_stage
-        msg = encode(Clock("worldsim", eng.tick, eng.t, e, s, eng.ended))
-        self.team_clock.put(msg, attachment=self.p.keys.tag(keys.clock(self.p.team), msg,
-                                                            self.readers))
+        msg = encode(Clock("worldsim", eng.tick, eng.t, e, s, eng.ended, eng.cfg.tick_hz))
+        key = str(self.clock_pub[rid].key_expr)
+        self.clock_pub[rid].put(msg, attachment=self.p.keys.tag(key, msg, (agent_role(rid),)))
 
     # ---- in ---------------------------------------------------------------------
 
     def drain(self) -> None:
-        """Take every Twist and Ack; apply the acknowledged Twists (or, for a robot with
-        no live agent, any Twist at once)."""
-        eng = self.eng
-        by_ack = eng.cfg.lockstep  # paced: every Twist is obeyed at once, acks are moot
-        while (s := self.cmd_sub.try_recv()) is not None:
-            rid = self.by_key.get(str(s.key_expr))
-            if rid is None:
-                continue  # another namespace's cmd_vel: not one of our robots
-            try:
-                msg, seq, _ = ros2.Node.take(s, ros2.TWIST)
-            except DecodeError:
-                eng.drops.drop("ros:cmd_vel")
-                continue
-            vw = (float(msg.linear.x), float(msg.angular.z))
-            if not by_ack or rid not in self.p.live:
-                self._apply(Cmd(str(rid), rid, eng.tick, *vw))
-                continue
-            tw = self.twists[rid]
-            tw[seq] = vw
-            while len(tw) > _KEEP:
-                tw.pop(next(iter(tw)))
-        while (s := self.acks.try_recv()) is not None:
-            self._take_ack(s)
-        for rid, acks in self.pending.items():
-            if not by_ack:
-                acks.clear()
-            while acks and acks[0].seq in self.twists[rid]:
-                a = acks.pop(0)
-                v, w = self.twists[rid].pop(a.seq)
-                self._apply(Cmd(str(rid), rid, a.tick, v, w, a.epoch, a.stage))
+        """Take every Twist and Ack in arrival order: a robot with a live agent in
+        lockstep gets the Twist as its command for the tick its timestamp names (under
+        the stage of the Ack just before it), any other robot at once."""
+        self._resend()
+        while (s := self.sub.try_recv()) is not None:
+            rk = self.by_key.get(str(s.key_expr))
+            if rk is None:
+                continue  # not one of our robots' inputs
+            if rk[1] == "ack":
+                self._take_ack(s, rk[0])
+            else:
+                self._take_twist(s, rk[0])
 
-    def _take_ack(self, s) -> None:
-        r = keys.parse_robot(str(s.key_expr))
-        if r is None or r not in self.pending or not self.p.keys.check(s, agent_role(r)):
+    def _resend(self) -> None:
+        """While the world waits for a live robot that may have missed its Clock (its
+        agent's subscription was not there yet when it went out), send it again with the
+        robot's sensors of this tick, every 50 ms (the agent takes a stamp once)."""
+        now = time.monotonic()
+        if not self.unconfirmed or now - self.resent < 0.05:
+            return
+        self.resent = now
+        for rid in [r for r in self.unconfirmed if r in self.p.live]:
+            self.publish_robot(rid)
+
+    def _take_twist(self, s, rid: int) -> None:
+        eng = self.eng
+        try:
+            msg, _, ts, _ = ros2.Node.take_ts(s, ros2.TWIST)
+        except DecodeError:
+            eng.drops.drop("ros:cmd_vel")
+            return
+        vw = (float(msg.linear.x), float(msg.angular.z))
+        if not eng.cfg.lockstep or rid not in self.p.live:
+            self._apply(Cmd(str(rid), rid, eng.tick, *vw))
+            return
+        tick = round(ts * eng.cfg.tick_hz / 1e9)
+        if self.unconfirmed.get(rid, tick + 1) <= tick:
+            del self.unconfirmed[rid]
+        a = self.acks.get(rid)
+        es = (a.epoch, a.stage) if a is not None and a.tick == tick else (0, 0)
+        self._apply(Cmd(str(rid), rid, tick, *vw, *es))
+
+    def _take_ack(self, s, rid: int) -> None:
+        if not self.p.keys.check(s, agent_role(rid)):
             self.eng.drops.drop("ack:auth")
             return
         try:
             a = decode(s.payload.to_bytes(), Ack)
-            if a.robot != r:
+            if a.robot != rid:
                 raise DecodeError("ack for another robot")
         except DecodeError:
             self.eng.drops.drop("ack:malformed")
             return
-        self.pending[r].append(a)
+        self.acks[rid] = a
 
     def _apply(self, cmd: Cmd) -> None:
         why = self.eng.accept(cmd.robot, cmd)
@@ -135,8 +169,10 @@ class RosRobots:
             self.eng.drops.drop(why)
 
     def close(self) -> None:
-        for ent in (self.acks, self.team_clock, self.cmd_sub):
+        with contextlib.suppress(Exception):
+            self.sub.undeclare()
+        for pub in self.clock_pub.values():
             with contextlib.suppress(Exception):
-                ent.undeclare()
-        for n in (*self.nodes.values(), self.clock_node):
+                pub.undeclare()
+        for n in (*self.nodes.values(), self.time_node):
             n.close()

@@ -210,14 +210,13 @@ class _Process:
 
     def publish_robot(self, rid: int, clock: bool = True) -> None:
         """The robot's pose for the team and its sensors for its agent: the team Scan,
-        or with --ros2 its LaserScan and Odometry, then the Clock."""
+        or with --ros2 its LaserScan and Odometry (its Clock first on a join)."""
         pose = encode(self.engine.pose_msg(rid))
         self.pose_pub[rid].put(pose, attachment=self.keys.tag(
             keys.pose(self.team, rid), pose, ("coordinator", "observer")))
         if self.ros is not None:
-            self.ros.publish_robot(rid)
             if clock:
-                self.ros.publish_clock()
+                self.ros.publish_robot(rid, clock=True)
             return
         scan = encode(self.engine.scan_msg(rid))
         self.scan_pub[rid].put(scan, attachment=self.keys.tag(
@@ -227,7 +226,7 @@ class _Process:
         for rid in self.engine.robot_ids:
             self.publish_robot(rid, clock=False)
         if self.ros is not None:
-            self.ros.publish_clock()
+            self.ros.publish_tick()
 
     # ---- the loop ---------------------------------------------------------------
 

@@ -8,12 +8,11 @@ Tree (team names and ids are `[a-z0-9_-]`):
     nashteam/<team>/world/robot/<id>/pose        worldsim -> all       t, x, y, theta, vertex
     nashteam/<team>/world/robot/<id>/scan        worldsim -> agent     t, tick, 8 ranges
     nashteam/<team>/world/robot/<id>/cmd         agent -> worldsim     tick, v, omega
-    nashteam/<team>/world/robot/<id>/ack         agent -> worldsim     ROS body: tick answered by Twist seq
-    nashteam/<team>/world/clock                  worldsim -> agents    ROS bodies: the sim clock (tick, stage)
     nashteam/<team>/world/door/<door>            worldsim -> all       open | closed
     nashteam/<team>/world/control/<verb>         operator -> worldsim  door open/close, pause
     nashteam/<team>/alive/<role>[/<id>][/<proof>] liveliness tokens (proof: shared.wire.auth)
     nashteam/<team>/end                          coordinator -> all    the run's end and summary
+    (worldsim --ros2's pacing keys sit beside each robot's ROS topics: shared.wire.ros2.sim_key)
     queryables: nashteam/<team>/state, nashteam/<team>/agent/<id>/state,
                 nashteam/<team>/world/state
 """
@@ -24,7 +23,7 @@ import re
 
 __all__ = [
     "ROOT", "ID_RE", "check_id", "team_root", "team_all", "stage", "end", "status", "event",
-    "agent_state", "state", "world_state", "pose", "scan", "cmd", "ack", "clock", "all_acks", "door", "control",
+    "agent_state", "state", "world_state", "pose", "scan", "cmd", "door", "control",
     "alive", "all_status", "all_events", "all_poses", "all_scans", "all_cmds", "all_doors",
     "all_control", "all_alive", "all_agent_states", "parse_robot", "parse_door", "parse_alive",
     "parse_alive_proof", "Classifier",
@@ -88,18 +87,6 @@ def scan(team: str, robot: int | str) -> str:
 
 def cmd(team: str, robot: int | str) -> str:
     return f"{team_root(team)}/world/robot/{check_id(robot, 'robot')}/cmd"
-
-
-def ack(team: str, robot: int | str) -> str:
-    return f"{team_root(team)}/world/robot/{check_id(robot, 'robot')}/ack"
-
-
-def all_acks(team: str) -> str:
-    return f"{team_root(team)}/world/robot/*/ack"
-
-
-def clock(team: str) -> str:
-    return f"{team_root(team)}/world/clock"
 
 
 def door(team: str, door_id: str) -> str:

@@ -106,9 +106,10 @@ class Cmd(Message):
 
 @dataclass(frozen=True, slots=True)
 class Clock(Message):
-    """worldsim --ros2 -> agents on ROS 2 bodies: the sim clock of tick `tick` (what a
-    team Scan carries besides the sensors: its ROS LaserScan and Odometry are stamped
-    `t`), sent after them; see docs/ros2.md."""
+    """worldsim --ros2 -> an agent on a ROS 2 body: what a team Scan carries besides the
+    sensors (the stage the commands announced, the run's end) from tick `tick` on, and
+    the tick rate that turns the ROS stamps into ticks; sent when it changes, before the
+    robot's LaserScan and Odometry of that tick (docs/ros2.md, "Pacing")."""
 
     KIND: ClassVar[str] = "clock"
     tick: int
@@ -116,15 +117,19 @@ class Clock(Message):
     epoch: int = 0
     stage: int = 0
     ended: str = ""
+    hz: int = 20
 
     def validate(self) -> None:
         _nonneg(self.tick, "tick")
+        if self.hz <= 0:
+            raise DecodeError("hz must be positive")
 
 
 @dataclass(frozen=True, slots=True)
 class Ack(Message):
-    """agent on a ROS 2 body -> worldsim --ros2: the scan of `tick` was answered by the
-    cmd_vel Twist numbered `seq` (its rmw_zenoh sequence number), under (epoch, stage)."""
+    """agent on a ROS 2 body -> worldsim --ros2, right before its cmd_vel Twist numbered
+    `seq` answering the scan of `tick`, when it acts under a newer (epoch, stage) than the
+    world announced: the stage that Twist announces."""
 
     KIND: ClassVar[str] = "ack"
     robot: int

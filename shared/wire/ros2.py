@@ -26,8 +26,8 @@ from shared.wire.messages import DecodeError
 __all__ = ["LASER_SCAN", "ODOMETRY", "POSE_COV", "TWIST", "CLOCK", "TYPES", "typestore",
            "dds_name", "type_hash", "fq_name", "mangle", "data_key", "qos_string", "node_token",
            "entity_token", "pack_attachment", "parse_attachment", "encode", "decode",
-           "parse_token", "Node", "NO_HASH", "ADMIN", "stamp", "stamp_ns", "laser_scan",
-           "odometry", "pose_cov", "twist", "clock", "planar_pose"]
+           "parse_token", "sim_key", "Node", "NO_HASH", "ADMIN", "stamp", "stamp_ns", "laser_scan",
+           "odometry", "pose_cov", "twist", "clock", "planar_pose", "warm"]
 
 LASER_SCAN = "sensor_msgs/msg/LaserScan"
 ODOMETRY = "nav_msgs/msg/Odometry"
@@ -106,6 +106,13 @@ def parse_token(key: str) -> dict | None:
     return out
 
 
+def sim_key(domain: int, namespace: str, what: str) -> str:
+    """A simulator's pacing key beside a robot's topics (`clock` or `ack`, msgpack, not a
+    ROS topic: ROS tools never subscribe it): `<domain>/<ns>/_nashteam/<what>`. Riding
+    on the robot's session, it keeps its order with the robot's ROS samples."""
+    return f"{domain}/{namespace.strip('/')}/_nashteam/{what}"
+
+
 def pack_attachment(seq: int, ts_ns: int, gid: bytes) -> bytes:
     return _ATT.pack(seq, ts_ns, 16, gid)
 
@@ -151,13 +158,14 @@ class _Publisher:
             node.domain, node.zid, node.node_id, entity_id, "MP", node.namespace, node.name,
             fq, ros_type, qos_string(), node.humble))
 
-    def put(self, msg) -> int:
-        """Publish `msg`; its sequence number."""
-        return self.put_raw(encode(msg, self.ros_type))
+    def put(self, msg, ts_ns: int | None = None) -> int:
+        """Publish `msg` (source timestamp `ts_ns`, default now); its sequence number."""
+        return self.put_raw(encode(msg, self.ros_type), ts_ns)
 
-    def put_raw(self, payload: bytes) -> int:
+    def put_raw(self, payload: bytes, ts_ns: int | None = None) -> int:
         self.seq += 1
-        self._pub.put(payload, attachment=pack_attachment(self.seq, time.time_ns(), self.gid))
+        self._pub.put(payload, attachment=pack_attachment(
+            self.seq, time.time_ns() if ts_ns is None else ts_ns, self.gid))
         return self.seq
 
     def close(self) -> None:
@@ -217,9 +225,16 @@ class Node:
 
     @staticmethod
     def take(sample, ros_type: str):
+        """(message, sequence number, GID) of a sample; DecodeError if malformed."""
+        msg, seq, _, gid = Node.take_ts(sample, ros_type)
+        return msg, seq, gid
+
+    @staticmethod
+    def take_ts(sample, ros_type: str):
+        """(message, sequence number, source timestamp ns, GID)."""
         att = sample.attachment
-        seq, _, gid = parse_attachment(None if att is None else att.to_bytes())
-        return decode(sample.payload.to_bytes(), ros_type), seq, gid
+        seq, ts, gid = parse_attachment(None if att is None else att.to_bytes())
+        return decode(sample.payload.to_bytes(), ros_type), seq, ts, gid
 
     def close(self) -> None:
         for ent in reversed(self._ents):
@@ -312,3 +327,13 @@ def planar_pose(msg) -> tuple[float, float, float, int]:
     q = p.orientation
     yaw = math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
     return p.position.x, p.position.y, yaw, stamp_ns(msg.header.stamp)
+
+
+def warm() -> None:
+    """Have rosbags build its serialisers for every type used now (it does so on first
+    use, a few hundred ms of CPU), not at the first message of a run."""
+    for msg, t in ((laser_scan(0.0, "", [0.0] * 8, 1.0), LASER_SCAN),
+                   (odometry(0.0, "", "", 0.0, 0.0, 0.0), ODOMETRY),
+                   (pose_cov(0.0, "", 0.0, 0.0, 0.0), POSE_COV), (twist(0.0, 0.0), TWIST),
+                   (clock(0.0), CLOCK)):
+        decode(encode(msg, t), t)

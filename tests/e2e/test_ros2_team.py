@@ -1,9 +1,9 @@
 """The paper scenario with every agent on a ROS 2 body against worldsim --ros2.
 
 One `nashteam run paper-office --body ros2` (event-mode stages, lockstep on the sim
-clock), checked several ways: Table 1's columns, digests agreeing at every stage, the
-sensors and commands having gone over rmw_zenoh (the team's recording holds the Clock and
-the Acks and no team Scan or Cmd), and nothing dropped as malformed.
+clock), checked several ways: Table 1's columns, digests agreeing at every stage and
+with the native run's, the sensors and commands having gone over rmw_zenoh (the team's
+recording holds no team Scan or Cmd), and nothing dropped as malformed.
 """
 
 from __future__ import annotations
@@ -78,11 +78,10 @@ def test_scans_and_commands_went_over_ros2_and_nothing_was_malformed(ros_run):
     _, msgs = iter_messages(rd / "run.mcap")
     seen = {m.metadata.get("key", "") for m in msgs}
     team = "default"
-    assert keys.clock(team) in seen
-    assert {keys.ack(team, r) for r in (1, 2, 3)} <= seen
+    assert {keys.pose(team, r) for r in (1, 2, 3)} <= seen  # the team's traffic is there
     assert not seen & {keys.scan(team, r) for r in (1, 2, 3)}
     assert not seen & {keys.cmd(team, r) for r in (1, 2, 3)}
     logs = "".join(p.read_text() for p in (rd / "logs").glob("*.log"))
     drops = [json.loads(x) for x in re.findall(r"^DROPS \S+ (\{.*\})$", logs, re.M)]
     assert len(drops) == 5  # worldsim, the coordinator, three agents
-    assert not [k for d in drops for k in d if "malformed" in k or k.startswith("ros:")]
+    assert not [k for d in drops for k in d if "malformed" in k or k.startswith(("ros:", "ack:"))]
