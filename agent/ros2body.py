@@ -121,8 +121,8 @@ class Ros2Body:
     """The agent's body on a ROS 2 robot (see the module doc)."""
 
     def __init__(self, cfg, model, team_session, drops):
+        """`team_session` is not used: even the sim clock rides on the robot's session."""
         self.cfg, self.rc, self.model, self.drops = cfg, cfg.ros, model, drops
-        self.team_s = team_session
         self.kinds = ("ros", "ros-scan", "ros-pose", "clock")
         self.s = open_session(ZenohArgs(team=cfg.zenoh.team, mode="client",
                                         connect=tuple(self.rc.connect),

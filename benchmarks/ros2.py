@@ -12,7 +12,9 @@ stdout lines, timed as they arrive:
   agent's ACT line for the stage that follows (every replica holds its new action);
 - real-time factor: simulated seconds (the coordinator's STAGE tick / 20 Hz) per wall
   second between the first and the last STAGE line (lockstep: the world waits for every
-  agent's answer each tick, so this is where the ROS path's cost shows).
+  agent's answer each tick, so this is where the ROS path's cost shows), and per CPU
+  second of the whole team (worldsim, coordinator, agents: /proc) over the same window,
+  which other work on the machine disturbs far less than the wall clock.
 
 Each run stops when the coordinator ends it or after --timeout wall seconds; both bodies
 run the same world, seed and planner, so they simulate the same run (their stage
@@ -24,6 +26,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import re
 import statistics
 import sys
@@ -49,7 +52,8 @@ class _Lines:
         self.lock = threading.Lock()
         self.events: dict[str, float] = {}  # stage id -> first EVENT
         self.acts: dict[str, dict[str, float]] = {}  # stage id -> robot -> ACT
-        self.stages: list[tuple[float, str, int]] = []  # (t, stage id, tick)
+        self.stages: list[tuple[float, str, int, float]] = []  # (t, stage id, tick, team CPU s)
+        self.pids: list[int] = []
 
     def __call__(self, name: str, text: str) -> None:
         t = time.perf_counter()
@@ -64,7 +68,34 @@ class _Lines:
                 self.acts.setdefault(f.get("stage", ""), {})[f.get("robot", "")] = t
             elif name == "coordinator" and text.startswith("STAGE "):
                 sid = text.split()[1]
-                self.stages.append((t, sid, int(f.get("tick", 0))))
+                self.pids = self.pids or _children()
+                self.stages.append((t, sid, int(f.get("tick", 0)), _cpu(self.pids)))
+
+
+def _children() -> list[int]:
+    """The pids of this process's children (worldsim, the coordinator, the agents)."""
+    me, out = os.getpid(), []
+    for d in Path("/proc").iterdir():
+        if d.name.isdigit():
+            try:
+                stat = (d / "stat").read_text()
+            except OSError:
+                continue
+            if int(stat.rsplit(")", 1)[1].split()[1]) == me:
+                out.append(int(d.name))
+    return out
+
+
+def _cpu(pids: list[int]) -> float:
+    """Their CPU seconds so far (user + system)."""
+    tot = 0
+    for pid in pids:
+        try:
+            f = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+            tot += int(f[11]) + int(f[12])
+        except (OSError, IndexError, ValueError):
+            pass
+    return tot / os.sysconf("SC_CLK_TCK")
 
 
 def _one(world_file: str, body: str, robots: int, timeout: float, d: Path) -> dict:
@@ -73,8 +104,6 @@ def _one(world_file: str, body: str, robots: int, timeout: float, d: Path) -> di
     cfg = TeamRun(world_arg=world_file, world=world, robots=tuple(r.id for r in world.robots[:robots]),
                   run_dir=d / body, quiet=True, record=False, report=False, timeout=timeout,
                   body=body)
-    import os
-
     c0 = os.times()
     code = run_team(cfg, on_line=lines)
     c1 = os.times()
@@ -86,10 +115,13 @@ def _one(world_file: str, body: str, robots: int, timeout: float, d: Path) -> di
         acts = lines.acts.get(nxt, {})
         if prev in lines.events and len(acts) == robots:
             lat.append((max(acts.values()) - lines.events[prev]) * 1000.0)
-    rtf = ((st[-1][2] - st[0][2]) / TICK_HZ) / (st[-1][0] - st[0][0]) if len(st) > 1 else 0.0
+    sim = (st[-1][2] - st[0][2]) / TICK_HZ if len(st) > 1 else 0.0
+    rtf = sim / (st[-1][0] - st[0][0]) if sim else 0.0
+    cpu_rtf = sim / (st[-1][3] - st[0][3]) if sim and st[-1][3] > st[0][3] else 0.0
     digests = [r["digest"] for r in replay(d / body / "stages.log").records
                if r.get("type") == "stage"]
     return {"body": body, "code": code, "stages": len(st), "lat": lat, "rtf": rtf, "cpu": cpu,
+            "cpu_rtf": cpu_rtf,
             "ticks": st[-1][2] if st else 0, "digests": digests}
 
 
@@ -119,26 +151,30 @@ def main() -> None:
 
 def _table(runs: list[dict], a, load0: str, load1: str) -> str:
     by = {b: [r for r in runs if r["body"] == b] for b in ("worldsim", "ros2")}
-    p50 = {b: statistics.median([x for r in rs for x in r["lat"]] or [float("nan")])
+    med = {b: {k: statistics.median([r[k] for r in rs]) for k in ("rtf", "cpu_rtf")}
            for b, rs in by.items()}
-    rtf = {b: statistics.median([r["rtf"] for r in rs]) for b, rs in by.items()}
-    same = all(r["digests"] == by["worldsim"][0]["digests"] for r in runs)
-    rows = ["| body | runs | stages | ticks | stage latency p50 (ms) | worldsim RTF | "
-            "children's CPU s |", "|---|---|---|---|---|---|---|"]
     for b, rs in by.items():
-        cpu = "/".join(f"{r['cpu']:.1f}" for r in rs)
+        med[b]["p50"] = statistics.median([x for r in rs for x in r["lat"]] or [float("nan")])
+    same = all(r["digests"] == by["worldsim"][0]["digests"] for r in runs)
+    rows = ["| body | runs | stages | stage latency p50 (ms) | RTF, wall (median; each run) | "
+            "RTF per team CPU s (median; each run) |", "|---|---|---|---|---|---|"]
+    for b, rs in by.items():
+        each = {k: "/".join(f"{r[k]:.2f}" for r in rs) for k in ("rtf", "cpu_rtf")}
         rows.append(f"| {b} | {len(rs)} | {'/'.join(str(r['stages']) for r in rs)} | "
-                    f"{'/'.join(str(r['ticks']) for r in rs)} | {p50[b]:.1f} | {rtf[b]:.2f} | "
-                    f"{cpu} |")
-    lat_x = p50["ros2"] / p50["worldsim"]
-    rtf_x = rtf["worldsim"] / rtf["ros2"] if rtf["ros2"] else float("inf")
-    verdict = "met" if lat_x <= 1.2 and rtf_x <= 1.2 else "MISSED"
+                    f"{med[b]['p50']:.1f} | {med[b]['rtf']:.2f} ({each['rtf']}) | "
+                    f"{med[b]['cpu_rtf']:.2f} ({each['cpu_rtf']}) |")
+    x = {k: (med["ros2"][k] / med["worldsim"][k]) if k == "p50" else
+         (med["worldsim"][k] / med["ros2"][k] if med["ros2"][k] else float("inf"))
+         for k in ("p50", "rtf", "cpu_rtf")}
+    ok = lambda v: "met" if v <= 1.2 else "MISSED"  # noqa: E731
     return "\n".join([
         f"# ROS 2 bodies vs native: {a.robots} robots, generated office ({a.rooms} rooms, seed 1)",
         "", *rows, "",
-        f"ROS 2 / native: stage latency p50 x{lat_x:.2f}, time per simulated second x{rtf_x:.2f} "
-        f"(target <= 1.2: {verdict}); same stage digests in every run: {same}; exit codes "
-        + ", ".join(f"{r['body']}={r['code']}" for r in runs),
+        f"ROS 2 / native (target <= 1.2): stage latency p50 x{x['p50']:.2f} ({ok(x['p50'])}); "
+        f"wall time per simulated second x{x['rtf']:.2f} ({ok(x['rtf'])}); team CPU per "
+        f"simulated second x{x['cpu_rtf']:.2f} ({ok(x['cpu_rtf'])}).",
+        f"Same stage digests in every run: {same}; exit codes "
+        + ", ".join(f"{r['body']}={r['code']}" for r in runs) + ".",
         f"/proc/loadavg before: {load0}; after: {load1}",
         "(python benchmarks/ros2.py " + " ".join(sys.argv[1:]) + ")"])
 

@@ -5,7 +5,7 @@ it would otherwise fetch them at run time) drives worldsim --ros2's robot 1 with
 Twist and watches its odometry follow; it receives the cmd_vel of an agent on a ROS 2
 body (robot 2, wall-time pacing: worldsim runs paced, as a real robot would), whose
 key and 33-byte attachment it parses; its view of the graph lists the agent's node and
-topics. Type hashes agree between the SDK and rosbags for every type nashteam uses.
+topics; malformed Twists it sends are dropped and counted by worldsim. Type hashes agree between the SDK and rosbags for every type nashteam uses.
 """
 
 from __future__ import annotations
@@ -15,11 +15,21 @@ from pathlib import Path
 
 import pytest
 
-from shared.wire import ros2
+from shared.wire import keys, ros2
 from shared.wire.supervise import Supervisor, free_ports, python_cmd
+from shared.wire.transport import ZenohArgs, open_session
 
 sdk = pytest.importorskip("zenoh_ros2_sdk")
 MSGS = Path(__file__).resolve().parents[1] / "data" / "ros2_msgs"
+
+
+def _world_drops(session) -> dict:
+    import msgpack
+
+    for r in session.get(keys.world_state("default"), timeout=2):
+        if r.ok:
+            return msgpack.unpackb(r.ok.payload.to_bytes()).get("drops", {})
+    return {}
 
 
 def _until(pred, timeout: float, step=None) -> bool:
@@ -104,6 +114,13 @@ def test_the_sdk_drives_a_worldsim_robot_and_hears_the_agent(offline_sdk):
         assert {k for k, _ in raw} == {want} and all(len(a) == 33 for _, a in raw)
         assert [a.sequence_id for a in atts] == sorted({a.sequence_id for a in atts})
         assert len({a.gid for a in atts}) == 1 and len(atts[0].gid) == 16
+        # malformed Twists (bad CDR; no attachment) are dropped and counted by worldsim
+        bad_key = topic_keyexpr(0, "/robot1/cmd_vel", ros2_to_dds_type("geometry_msgs/msg/Twist"),
+                                ros2.type_hash(ros2.TWIST))
+        ses.session.put(bad_key, b"\x00\x01\x00\x00junk", attachment=bytes(33))
+        ses.session.put(bad_key, ros2.encode(ros2.twist(1.0, 0.0), ros2.TWIST))
+        with open_session(ZenohArgs(connect=(f"tcp/127.0.0.1:{team}",))) as obs:
+            assert _until(lambda: _world_drops(obs).get("ros:cmd_vel") == 2, 10), _world_drops(obs)
         for topic, side in (("/robot2/cmd_vel", "publishers"), ("/robot2/scan", "subscribers"),
                             ("/robot2/odom", "subscribers")):
             info = get_topic_info(topic, verbose=True, **kw)
