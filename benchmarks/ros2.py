@@ -110,7 +110,7 @@ def _one(world_file: str, body: str, robots: int, timeout: float, d: Path) -> di
     cpu = (c1.children_user + c1.children_system) - (c0.children_user + c0.children_system)
     st = lines.stages
     lat = []
-    order = [sid for _, sid, _ in st]
+    order = [s[1] for s in st]
     for prev, nxt in zip(order, order[1:]):
         acts = lines.acts.get(nxt, {})
         if prev in lines.events and len(acts) == robots:

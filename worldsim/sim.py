@@ -223,10 +223,10 @@ class _Process:
             keys.scan(self.team, rid), scan, (agent_role(rid),)))
 
     def publish_tick(self) -> None:
+        if self.ros is not None:  # the agents' sensors first: they are the critical path
+            self.ros.publish_tick()
         for rid in self.engine.robot_ids:
             self.publish_robot(rid, clock=False)
-        if self.ros is not None:
-            self.ros.publish_tick()
 
     # ---- the loop ---------------------------------------------------------------
 
