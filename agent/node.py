@@ -17,12 +17,13 @@ from dataclasses import dataclass, field
 import msgpack
 import zenoh
 
+from agent.body import make_body
 from agent.controller import Controller
 from agent.parking import park_spots
 from shared.wire import keys
 from shared.wire.auth import Keyring, Tokens
 from shared.core.actions import WAIT, Action
-from shared.wire.messages import (Cmd, DecodeError, DropCounter, End, Event, Scan, Stage, Status,
+from shared.wire.messages import (DecodeError, DropCounter, End, Event, Scan, Stage, Status,
                              decode, encode)
 from shared.core.model import INF
 from shared.core.planners import DONE, UNREACHABLE, Planner, PlanError
@@ -34,9 +35,9 @@ from shared.core.world import Point, World
 
 __all__ = ["AgentConfig", "Agent", "run_agent"]
 
-_SCAN, _STAGE, _END, _COORD = "scan", "stage", "end", "coordinator"
-_FROM = {_SCAN: "worldsim", _STAGE: "coordinator", _END: "coordinator"}  # who may send them
-_TO_WORLD, _TO_TEAM = ("worldsim",), ("coordinator", "observer")  # who reads ours
+_STAGE, _END, _COORD = "stage", "end", "coordinator"
+_FROM = {_STAGE: "coordinator", _END: "coordinator"}  # who may send them (the body checks its own)
+_TO_TEAM = ("coordinator", "observer")  # who reads ours
 
 
 @dataclass(frozen=True, slots=True)
@@ -51,6 +52,8 @@ class AgentConfig:
     stale_wait: float = 10.0  # wall seconds a stale stage is held still before acting again
     verbose: bool = True
     keys: Keyring = field(default_factory=Keyring.none)  # shared.wire.auth
+    body: str = "worldsim"  # or "ros2" (agent.body; `ros` is its agent.ros2body.RosBodyConfig)
+    ros: object = None
 
 
 @dataclass
@@ -114,6 +117,9 @@ class Agent:
         self.cpu = _Cpu()
         self.held = _Held()
         self.pending: tuple[int, _Held] | None = None  # (tick it was built at, plan)
+        # a pending stage overtaken, before the scan after its tick, by a stage of a later
+        # tick: still the one to act on at that scan (stages of consecutive ticks)
+        self.due: tuple[int, _Held] | None = None
         self.visited: set[str] = set()
         self.vertex: int | None = None
         self.odo = _Odometry()
@@ -130,7 +136,7 @@ class Agent:
         self._lock = threading.Lock()
         self._snapshot: dict = {}
         self.keys = cfg.keys
-        self.pub_cmd = session.declare_publisher(keys.cmd(self.team, self.robot), express=True)
+        self.body = make_body(cfg, self.model, session, self.drops)
         self.pub_status = session.declare_publisher(keys.status(self.team, self.robot))
         self.pub_event = session.declare_publisher(keys.event(self.team, self.robot), express=True)
 
@@ -178,6 +184,8 @@ class Agent:
             nxt.bodies = tuple(b.position for b in stage.bodies)
             self._check_trapped(stage, me.vertex)
         nxt.plan_ms = (time.perf_counter() - t0) * 1000.0
+        if self.pending is not None and self.pending[0] < msg.tick:
+            self.due = self.pending
         self.pending = (msg.tick, nxt)
         c2 = time.thread_time()
         self.publish_status(nxt)  # the new action is held: say so before parking
@@ -236,10 +244,14 @@ class Agent:
 
     def _commit(self) -> None:
         """Act on the pending stage: switch operator unless the action carries on."""
-        _, nxt = self.pending
-        self.pending = None
+        if self.pending is not None and self._t_scan > self.pending[0]:
+            _, nxt = self.pending
+            self.pending = self.due = None
+        else:  # the overtaken stage's scan: act on it, the newer one stays pending
+            _, nxt = self.due
+            self.due = None
         if self.stale is not None and nxt.sid <= self.stale:
-            # the stage that went stale was still pending (planned just before a freeze):
+            # a stage that went stale was still pending (planned just before a freeze):
             # hold it, still; check_stale acts on it only if no newer stage comes
             self.held = nxt
             return
@@ -257,6 +269,7 @@ class Agent:
 
     _pose: tuple[float, float, float] = (0.0, 0.0, 0.0)
     _t: float = 0.0
+    _t_scan: int = -1  # the tick of the scan being handled
 
     def vertex_id(self) -> str:
         return self.model.ids[self.vertex] if self.vertex is not None else ""
@@ -280,7 +293,9 @@ class Agent:
         if not self.model.is_door(v) and self.model.ids[v] in self.world.goal:
             self.visited.add(self.model.ids[v])
         self._odometry(Point(scan.x, scan.y))
-        if self.pending is not None and scan.tick > self.pending[0]:
+        self._t_scan = scan.tick
+        if (self.pending is not None and scan.tick > self.pending[0]) or \
+                (self.due is not None and scan.tick > self.due[0]):
             self._commit()
         if self.stale is not None:
             self._send_cmd(scan.tick, 0.0, 0.0)
@@ -349,8 +364,7 @@ class Agent:
     def _send_cmd(self, tick: int, vel: float, omega: float) -> None:
         e, s = max(self.newest, (0, 0))
         self.last_tick = tick
-        self._put(self.pub_cmd, encode(Cmd(str(self.robot), self.robot, tick, vel, omega, e, s)),
-                  _TO_WORLD)
+        self.body.command(tick, vel, omega, e, s)
 
     def _event(self, kind: str, scan: Scan, reason: str = "", door: str = "") -> None:
         h = self.held
@@ -401,8 +415,7 @@ class Agent:
               + (f" (from {source})" if source != "coordinator" else ""), flush=True)
 
     def stop_robot(self) -> None:
-        self._put(self.pub_cmd, encode(Cmd(str(self.robot), self.robot, self.last_tick, 0.0, 0.0,
-                                           *max(self.newest, (0, 0)))), _TO_WORLD)
+        self.body.command(self.last_tick, 0.0, 0.0, *max(self.newest, (0, 0)))
 
     def _put(self, pub, payload: bytes, to: tuple[str, ...]) -> None:
         """Publish, tagged for its readers (shared.wire.auth)."""
@@ -433,6 +446,7 @@ def run_agent(cfg: AgentConfig, world: World, stop: threading.Event) -> int:
                 loop.step()
         finally:
             agent.stop_robot()
+            agent.body.close()
             token.undeclare()
             print(f"DROPS agent-{cfg.robot} {json.dumps(agent.drops.snapshot(), sort_keys=True)}",
                   flush=True)
@@ -442,7 +456,7 @@ def run_agent(cfg: AgentConfig, world: World, stop: threading.Event) -> int:
 def _declare(session, agent: Agent, cfg: AgentConfig, inbox: Inbox):
     """Subscribe the agent's inputs into `inbox`, serve its state; its liveliness token."""
     team, rid = cfg.zenoh.team, cfg.robot
-    session.declare_subscriber(keys.scan(team, rid), inbox.sink(_SCAN))
+    agent.body.declare(inbox)
     session.declare_subscriber(keys.stage(team), inbox.sink(_STAGE))
     session.declare_subscriber(keys.end(team), inbox.sink(_END))
     session.liveliness().declare_subscriber(keys.alive_any(team, "coordinator"),
@@ -506,19 +520,15 @@ class _Loop:
             _newest_stage(agent, stages)
         if kind == _COORD:
             agent.on_coordinator_token(str(sample.key_expr), sample.kind == zenoh.SampleKind.PUT)
+            agent.body.team(agent.coordinator_alive)
         elif kind == _END:
             agent.handle_end(payload)
         else:
-            self._take_scan(payload)
+            scan = agent.body.take(kind, sample)
+            if scan is not None:
+                self._take_scan(scan)
 
-    def _take_scan(self, payload: bytes) -> None:
-        try:
-            scan = decode(payload, Scan)
-            if scan.robot != self.cfg.robot or scan.sender != "worldsim":
-                raise DecodeError("scan for another robot")
-        except DecodeError:
-            self.agent.drops.drop("scan")
-            return
+    def _take_scan(self, scan: Scan) -> None:
         if self.waiting is None:
             self.since = time.monotonic()
         elif self.withheld:  # the world moved on without us (grace): answer anew
@@ -556,10 +566,14 @@ def _check_stage(stage: StageInput, world: World) -> None:
 
 def _newest_stage(agent: Agent, payloads: list[bytes]) -> None:
     """Plan the newest valid stage of a burst (e.g. those buffered while this process was
-    frozen); the older ones are superseded and counted, never planned or published."""
+    frozen), and the one before it first: it may be of an earlier tick, to act on at the
+    scan after that tick (Agent.due). The older ones are superseded and counted, never
+    planned or published."""
+    if len(payloads) > 1:
+        agent.handle_stage(payloads[-2])
     for i in range(len(payloads) - 1, -1, -1):
         if agent.handle_stage(payloads[i]):
-            if i:
+            if i > 1:
                 agent.drops.drop("stage-superseded")
             break
     payloads.clear()

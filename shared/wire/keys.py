@@ -12,6 +12,7 @@ Tree (team names and ids are `[a-z0-9_-]`):
     nashteam/<team>/world/control/<verb>         operator -> worldsim  door open/close, pause
     nashteam/<team>/alive/<role>[/<id>][/<proof>] liveliness tokens (proof: shared.wire.auth)
     nashteam/<team>/end                          coordinator -> all    the run's end and summary
+    (worldsim --ros2's pacing keys sit beside each robot's ROS topics: shared.wire.ros2.sim_key)
     queryables: nashteam/<team>/state, nashteam/<team>/agent/<id>/state,
                 nashteam/<team>/world/state
 """

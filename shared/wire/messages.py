@@ -18,7 +18,7 @@ import msgpack
 
 __all__ = [
     "SCHEMA", "DecodeError", "Message", "Pose", "Scan", "Cmd", "DoorState", "Control",
-    "Stage", "End", "Status", "Event", "encode", "decode", "DropCounter",
+    "Stage", "End", "Status", "Event", "Clock", "Ack", "encode", "decode", "DropCounter",
 ]
 
 SCHEMA = 1
@@ -102,6 +102,48 @@ class Cmd(Message):
         _nonneg(self.tick, "tick")
         if self.sender != str(self.robot):
             raise DecodeError("a cmd must be sent by its robot")
+
+
+@dataclass(frozen=True, slots=True)
+class Clock(Message):
+    """worldsim --ros2 -> an agent on a ROS 2 body: what a team Scan carries besides the
+    sensors (the stage the commands announced, the run's end) from tick `tick` on, and
+    the tick rate that turns the ROS stamps into ticks; sent when it changes, before the
+    robot's LaserScan and Odometry of that tick (docs/ros2.md, "Pacing")."""
+
+    KIND: ClassVar[str] = "clock"
+    tick: int
+    t: float
+    epoch: int = 0
+    stage: int = 0
+    ended: str = ""
+    hz: int = 20
+
+    def validate(self) -> None:
+        _nonneg(self.tick, "tick")
+        if self.hz <= 0:
+            raise DecodeError("hz must be positive")
+
+
+@dataclass(frozen=True, slots=True)
+class Ack(Message):
+    """agent on a ROS 2 body -> worldsim --ros2, right before its cmd_vel Twist numbered
+    `seq` answering the scan of `tick`, when it acts under a newer (epoch, stage) than the
+    world announced: the stage that Twist announces."""
+
+    KIND: ClassVar[str] = "ack"
+    robot: int
+    tick: int
+    seq: int
+    epoch: int = 0
+    stage: int = 0
+
+    def validate(self) -> None:
+        _positive_id(self.robot)
+        _nonneg(self.tick, "tick")
+        _nonneg(self.seq, "seq")
+        if self.sender != str(self.robot):
+            raise DecodeError("an ack must be sent by its robot")
 
 
 @dataclass(frozen=True, slots=True)
