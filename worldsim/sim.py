@@ -34,7 +34,7 @@ from shared.wire import keys
 from shared.wire.auth import Keyring, Tokens, agent_role
 from shared.wire.messages import Cmd, Control, DecodeError, DoorState, End, decode, encode
 from shared.wire.runtime import announce_ready, team_session
-from shared.wire.transport import Inbox, ZenohArgs
+from shared.wire.transport import Inbox, ZenohArgs, open_session
 from shared.core.world import World
 from worldsim.engine import SENDER, Engine, EngineConfig
 
