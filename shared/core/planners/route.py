@@ -304,19 +304,24 @@ class _Search:
         self.load([[] for _ in range(self.n)])
         order = sorted(range(self.G), key=lambda g: (-min(W[s][g] for s in S), g))
         for g in order:
-            best = None
-            top = sorted(((c, j) for j, c in enumerate(self.costs)), reverse=True)[:2]
-            for b in range(self.n):
-                others = next((c for c, j in top if j != b), 0)
-                for q in range(len(self.routes[b]) + 1):
-                    cb = self.insert_cost(b, q, [g], _FAR)
-                    key = (max(others, cb), cb - self.costs[b], b, q)
-                    if best is None or key < best:
-                        best = key
-            _, _, b, q = best
-            self.routes[b] = self.routes[b][:q] + [g] + self.routes[b][q:]
-            self._refresh(b)
+            self._insert_best(g, [(b, q) for b in range(self.n)
+                                  for q in range(len(self.routes[b]) + 1)])
         return [list(r) for r in self.routes]
+
+    def _insert_best(self, g: int, places) -> None:
+        """Insert goal g at the place (b, q) where the team's longest route grows least
+        (then g's own route, then the place)."""
+        best = None
+        top = sorted(((c, j) for j, c in enumerate(self.costs)), reverse=True)[:2]
+        for b, q in places:
+            others = next((c for c, j in top if j != b), 0)
+            cb = self.insert_cost(b, q, [g], _FAR)
+            key = (max(others, cb), cb - self.costs[b], b, q)
+            if best is None or key < best:
+                best = key
+        _, _, b, q = best
+        self.routes[b] = self.routes[b][:q] + [g] + self.routes[b][q:]
+        self._refresh(b)
 
     # ---- descent ------------------------------------------------------------
 
@@ -487,17 +492,7 @@ class _Search:
             self.routes[i] = [g for g in self.routes[i] if g not in out]
             self._refresh(i)
         for g in sorted(out, key=lambda g: (self._rand(1 << 30), g)):
-            best = None
-            top = sorted(((c, j) for j, c in enumerate(self.costs)), reverse=True)[:2]
-            for b, q in self._open_places(g, out):
-                others = next((c for c, j in top if j != b), 0)
-                cb = self.insert_cost(b, q, [g], _FAR)
-                key = (max(others, cb), cb - self.costs[b], b, q)
-                if best is None or key < best:
-                    best = key
-            _, _, b, q = best
-            self.routes[b] = self.routes[b][:q] + [g] + self.routes[b][q:]
-            self._refresh(b)
+            self._insert_best(g, self._open_places(g, out))
             out = [h for h in out if h != g]
         self._set()
         got: set[int] = set()
