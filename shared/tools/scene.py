@@ -285,6 +285,10 @@ class Scene:
             return []
         self.visited |= new
         self._office_dirty = True
+        if self.stage[:2] == (0, 0):
+            # an agent's status of stage 1 reached the recorder before the stage itself (they
+            # come by different links): the stage's own /team message carries the set
+            return []
         return [self._team(t_ns)]
 
     def _team(self, t_ns: int) -> Derived:

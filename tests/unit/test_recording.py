@@ -139,3 +139,18 @@ def test_a_process_that_does_not_record_imports_neither_mcap_nor_foxglove():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip() == "[]"
+
+
+def test_a_status_before_the_first_stage_makes_no_team_message_of_stage_zero():
+    """The recorder can get an agent's status of stage 1 before stage 1 itself (different
+    links): /team follows the stages, so that status adds its visited set silently."""
+    from shared.core.worldfile import load_world
+    from shared.tools.scene import Scene
+    from shared.wire.messages import Status, encode
+
+    w = load_world("paper-office")
+    scene = Scene("t1", w, "paper-office")
+    st = Status("1", 1, 1, 1, "s1", "W()", "d", "s", (w.goal[0],), "run", 0.0, 0.0, 0.1)
+    out = scene.take(Record(1000, "nashteam/t1/agent/1/status", "put", encode(st)))
+    assert not [d for d in out if d.topic == "/team"]
+    assert w.goal[0] in scene.visited
