@@ -429,9 +429,9 @@ class Agent:
 
 def run_agent(cfg: AgentConfig, world: World, stop: threading.Event) -> int:
     """Run until `stop` is set or the coordinator ends the run; return the exit status."""
-    inbox = Inbox()
     with team_session(cfg.zenoh, "agent", cfg.robot) as session:
         agent = Agent(cfg, world, session)
+        inbox = Inbox(drops=agent.drops)  # overflows show in the agent's drop counts
         token = _declare(session, agent, cfg, inbox)
         from shared.wire.runtime import announce_ready
         announce_ready("agent", robot=cfg.robot, team=cfg.zenoh.team)
