@@ -167,3 +167,19 @@ def test_an_agent_frozen_across_the_end_exits_within_its_lease_plus_5_s(tmp_path
         acted = [x for x in team.lines if x.name == "agent-1" and x.t > t_cont
                  and x.text.startswith(("ACT", "EVENT"))]
         assert acted == [], "the agent acted on a stage after the end"
+
+
+@pytest.mark.parametrize("seed,robots", [(2, 8), (5, 4)])
+def test_the_route_planner_ends_behind_doors_drawn_closed(tmp_path, seed, robots):
+    """Offices where worldsim (seed 0) draws doors closed, run with `route`: in both a
+    robot went to and fro between a corridor and a door for ever (benchmarks/quality.py
+    --physical timed out), because a TraverseDoor's time through a door believed nearly
+    closed scaled the approach-dependent drive (shared.core.planners.timegraph)."""
+    world = _office(tmp_path, rooms=10, seed=seed, robots=8)
+    with Team(tmp_path, world=world, robots=robots,
+              coordinator_args=("--planner", "route")) as team:
+        team.start()
+        end = team.wait_end(150)
+        print(f"\nroute, office-10r-s{seed}, {robots} robots: END {end.status} "
+              f"{end.unreachable} after {end.stages} stages")
+        _check_outcome(team, end, list(team.robot_ids))

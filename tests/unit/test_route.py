@@ -13,12 +13,12 @@ from pathlib import Path
 import pytest
 
 from shared.core.logsim import simulate
-from shared.core.model import INF
+from shared.core.model import INF, Model
 from shared.core.planners import Planner
 from shared.core.planners.base import Context
 from shared.core.planners import route as R
 from shared.core.planners.optimal import optimal_makespan, robot_table
-from shared.core.planners.timegraph import TimeGraph, seconds
+from shared.core.planners.timegraph import HOPS, TimeGraph, seconds
 from shared.core.stage import StageInput
 from shared.core.worldfile import load_world
 from shared.core.worldgen import generate
@@ -44,6 +44,28 @@ def test_first_entry_times_equal_the_optimum_s_single_robot_tables(seed):
         for i, g in enumerate(goals):
             # positions are carried in micrometres: a few um of rounding per drive
             assert seconds(reach.first[g]) == pytest.approx(table[1 << i], abs=1e-5)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_a_door_believed_less_open_costs_the_same_extra_from_every_approach(seed):
+    """The expected extra attempts are a penalty of the door, not of where FindDoor leaves
+    the robot: scaling the approach-dependent drive made a detour through a neighbouring
+    door worth taking to approach straighter, and a physical robot oscillated there."""
+    world = generate(10, seed, robots=8, back_door=0.3)
+    prior = TimeGraph(Planner(world).model(), expected=True)
+    for d in world.doors:
+        low = TimeGraph(Model(world, {d.id: d.open_probability / 64}), expected=True)
+        want = 63 * 2 * d.radius
+        extras = []
+        for s in prior.states:
+            if prior.model.ids[s[0]] not in d.sectors:
+                continue
+            before = {(a, x): w for w, a, x in prior.moves(s)}
+            for w, a, x in low.moves(s):
+                if a.op == "FD" and prior.model.ids[a.target] == d.id:
+                    extras.append((w - before[(a, x)]) / HOPS / 1e9)
+        assert extras
+        assert max(extras) - min(extras) < 1e-8 and extras[0] == pytest.approx(want, abs=1e-8)
 
 
 def _chain(p, i, route):

@@ -24,7 +24,8 @@ entered on the way costs nothing more). Objective: the leximax order of the rout
 (the longest route first, then the second longest, ...), compared as exact integers; a
 weight is HOPS * nano-metres + operators (timegraph). Door beliefs: a door believed closed
 (o = 0) is excluded (the model has no edge through it); a door believed less open than the
-map's prior (after failed traversals) has its TraverseDoor time scaled by prior / o.
+map's prior (after failed traversals) adds the expected extra attempts to its TraverseDoor
+(a penalty of the door, the same from every approach: `timegraph`).
 
 Solver. At most EXACT_GOALS goals: exact (`exact`: a Held-Karp table over the problem's
 states and the subset DP over covers, for (max, sum) of route weights). More: an own local

@@ -12,14 +12,20 @@ carry positions. A *move* is one operator from a sector state (GoTo) or FindDoor
 TraverseDoor to the door's other side (one composite move whose first operator is the
 FindDoor), and TraverseDoor from a door state. Its weight is
 
-    W = HOPS * (q(drive_1) [+ q(drive_2) * belief factor]) + operators,
+    W = HOPS * (q(drive_1) [+ q(drive_2 + penalty)]) + operators,
 
 integer nano-metres scaled by HOPS (1024) plus the number of operators, so weights add
 exactly, a drive of zero length (GoTo back across the wall the robot stands on) still has
 weight > 0, and among equal times fewer operators win (no zero-length hops back and forth).
-A TraverseDoor's drive counts 1/o for a door believed open with probability o: the expected
-time of independent attempts, each succeeding with probability o (the eq. (2) door factor
-1/o, in time). Doors believed closed (o = 0) have no TraverseDoor: the model has no edge.
+A TraverseDoor through a door the team believes less open than the map says (o below its
+prior p, after failed attempts) costs its drive plus the expected extra attempts, f - 1 with
+f = p / o, each one pass of the door's disc (its diameter): a penalty of the door alone. (It
+scaled the drive by f before; the drive depends on where FindDoor left the robot on the disc,
+so at f = 64 a 0.1 m shift of the approach was worth a second, the cheapest route took a
+detour back through a neighbouring door to approach straighter, and a physical robot went to
+and fro between that door and its corridor for ever.) Doors believed closed (o = 0) have no
+TraverseDoor: the model has no edge. At o = p the penalty is 0.0 and the weight is the
+drive's alone, bit for bit.
 
 `TimeGraph(model)` builds once per model (world and door beliefs):
 - the *closure*: every sector state reachable by moves from every door's exit points, in
@@ -81,7 +87,7 @@ class TimeGraph:
 
     def __init__(self, model: Model, expected: bool = True):
         self.model = model
-        self.expected = expected  # TraverseDoor times count 1/o (else: geometry only)
+        self.expected = expected  # TraverseDoor times count the belief penalty (else: geometry only)
         self._moves: dict[State, tuple[tuple[int, Action, State], ...]] = {}
         self._memo: OrderedDict[State, Reach] = OrderedDict()
         self._rows: dict[int, tuple[list[int], list[int]]] = {}
@@ -105,12 +111,13 @@ class TimeGraph:
         e = self.model.end_point(door, Action("TD", sector), Point(0.0, 0.0))
         return (sector, qpos(e[0]), qpos(e[1]))
 
-    def _factor(self, door: int) -> float:
+    def _penalty(self, door: int) -> float:
+        """Metres a TraverseDoor through `door` costs beyond its drive (module docstring)."""
         if not self.expected:
-            return 1.0
+            return 0.0
         d = self.model.door_of(door)
         o = self.model.beliefs[d.id]
-        return max(1.0, d.open_probability / o)
+        return (max(1.0, d.open_probability / o) - 1.0) * 2.0 * d.radius
 
     def moves(self, s: State) -> tuple[tuple[int, Action, State], ...]:
         """(weight, first operator, resulting state) of every move from s, canonical order."""
@@ -125,16 +132,17 @@ class TimeGraph:
             if a.is_wait:
                 continue
             e = m.end_point(v, a, p)
-            d1 = q(math.hypot(e[0] - p[0], e[1] - p[1]))
+            d1_m = math.hypot(e[0] - p[0], e[1] - p[1])
+            d1 = q(d1_m)
             if m.is_door(v):  # TraverseDoor from a door state
-                found.append((HOPS * q(math.hypot(e[0] - p[0], e[1] - p[1]) * self._factor(v)) + 1,
+                found.append((HOPS * q(d1_m + self._penalty(v)) + 1,
                               a, (a.target, qpos(e[0]), qpos(e[1]))))
             elif a.op == FD:  # FindDoor, then TraverseDoor to the other side
                 for b in m.actions(a.target):
                     if b.is_wait:
                         continue
                     x = m.end_point(a.target, b, e)
-                    d2 = math.hypot(x[0] - e[0], x[1] - e[1]) * self._factor(a.target)
+                    d2 = math.hypot(x[0] - e[0], x[1] - e[1]) + self._penalty(a.target)
                     found.append((HOPS * (d1 + q(d2)) + 2, a, (b.target, qpos(x[0]), qpos(x[1]))))
             else:  # GoTo across a shared wall
                 found.append((HOPS * d1 + 1, a, (a.target, qpos(e[0]), qpos(e[1]))))
