@@ -125,9 +125,11 @@ class _Probe:
                 if a is not None and self.ring.check_raw(k, p, a, "coordinator")]
         return decode(real[-1], Stage)
 
-    def true_visited(self, goal) -> set[str]:
-        """Goal sectors worldsim's (authentic) poses have shown a robot in."""
-        out = set()
+    def true_visited(self, goal, entered: set[str]) -> set[str]:
+        """Goal sectors worldsim's (authentic) poses have shown a robot in, and those it
+        said (`entered`) robots were in before the probe's links were up (its first
+        poses can come a second or more after the run's first stage)."""
+        out = set(entered)
         for k, p, a in list(self.samples):
             if k.endswith("/pose") and a is not None and self.ring.check_raw(k, p, a, "worldsim"):
                 out.add(decode(p, Pose).vertex)
@@ -211,6 +213,7 @@ def test_forgeries_against_the_default_run_are_dropped_and_counted(tmp_path):
             for k, p in own:
                 evil.put(k, p, attachment=me.tag(k, p, ("coordinator", "observer")))
             time.sleep(0.3)
+            entered = _entered(obs, probe.ring)  # the world is paused: nothing changes
             _control(obs, op, "resume")
             rc = run.finish()
             for t in toks:
@@ -218,7 +221,7 @@ def test_forgeries_against_the_default_run_are_dropped_and_counted(tmp_path):
             missed = [k for k, p in forged + own + [(k, p) for k, p, _ in earlier]
                       if not probe.saw(k, p)]
             tokens_seen = set(probe.tokens)
-            true_visited = probe.true_visited(goal)
+            true_visited = probe.true_visited(goal, entered)
     finally:
         if run.proc.poll() is None:
             os.killpg(run.proc.pid, signal.SIGKILL)
@@ -266,6 +269,18 @@ def _settled_stage(session, probe: _Probe, quiet: float = 0.6, timeout: float = 
             return m
         time.sleep(0.1)
     raise AssertionError("the stage did not settle while the world was paused")
+
+
+def _entered(session, ring: Keyring) -> set[str]:
+    """The sectors worldsim has seen robots in, from its (authenticated) state reply."""
+    import msgpack
+
+    k = keys.world_state(TEAM)
+    for r in session.get(k, timeout=5.0):
+        if r.ok is not None and r.ok.attachment is not None and ring.check_raw(
+                k, r.ok.payload.to_bytes(), r.ok.attachment.to_bytes(), "worldsim"):
+            return set(msgpack.unpackb(r.ok.payload.to_bytes(), raw=False)["entered"])
+    raise AssertionError("no authentic world state reply")
 
 
 def _control(session, ring: Keyring, verb: str) -> None:
