@@ -21,22 +21,23 @@ from agent.body import make_body
 from agent.controller import Controller
 from agent.parking import park_spots
 from shared.wire import keys
-from shared.wire.auth import Keyring, Tokens
+from shared.wire.auth import Keyring, Presence, token_nonce
 from shared.core.actions import WAIT, Action
-from shared.wire.messages import (DecodeError, DropCounter, End, Event, Scan, Stage, Status,
+from shared.wire.messages import (Beat, DecodeError, DropCounter, End, Event, Scan, Stage, Status,
                              decode, encode)
 from shared.core.model import INF
 from shared.core.planners import DONE, UNREACHABLE, Planner, PlanError
 from shared.core.quant import qpos
 from shared.core.stage import StageInput
-from shared.wire.runtime import team_session
+from shared.wire.runtime import Beater, beat_lease, team_session
 from shared.wire.transport import DEFAULT_LEASE_MS, Inbox, ZenohArgs
 from shared.core.world import Point, World
 
 __all__ = ["AgentConfig", "Agent", "run_agent"]
 
-_STAGE, _END, _COORD = "stage", "end", "coordinator"
-_FROM = {_STAGE: "coordinator", _END: "coordinator"}  # who may send them (the body checks its own)
+_STAGE, _END, _COORD, _BEAT = "stage", "end", "coordinator", "beat"
+# who may send them (the body checks its own)
+_FROM = {_STAGE: "coordinator", _END: "coordinator", _BEAT: "coordinator"}
 _TO_TEAM = ("coordinator", "observer")  # who reads ours
 
 
@@ -125,7 +126,8 @@ class Agent:
         self.odo = _Odometry()
         self.ended = False
         self.coordinator_alive = False
-        self._coordinator = Tokens()  # a restarted coordinator's token replaces the old one
+        # the coordinator's token and beats; a restarted coordinator's token replaces the old
+        self._coordinator = Presence(beat_lease(cfg.zenoh.lease_ms))
         self.trapped = False  # nothing left to explore is reachable from this robot
         self.last_tick = 0
         # after a hang or a worldsim restart the held stage is stale: stand still until
@@ -319,7 +321,7 @@ class Agent:
         self._send_cmd(scan.tick, vel, omega)
         return True
 
-    def on_coordinator_token(self, key: str, put: bool) -> None:
+    def on_coordinator_token(self, key: str, put: bool, now: float) -> None:
         """The coordinator's liveliness token came or went; one without the coordinator's
         proof is forged (dropped, counted on its PUT) and keeps no dead coordinator alive."""
         who = keys.parse_alive_proof(key)
@@ -330,10 +332,33 @@ class Agent:
                 self.drops.drop("alive:forged")
             return
         if put:
-            self._coordinator.put("", key)
+            self._coordinator.put("", key, token_nonce(who[2]), now)
         else:
             self._coordinator.delete("", key)
         self.coordinator_alive = "" in self._coordinator
+
+    def on_coordinator_beat(self, payload: bytes, now: float) -> None:
+        """The coordinator's presence beat (tag checked by the loop)."""
+        try:
+            beat = decode(payload, Beat)
+        except DecodeError:
+            self.drops.drop("beat")
+            return
+        got = self._coordinator.beat("", beat.token, beat.seq, now)
+        if got.startswith("beat_"):
+            self.drops.drop(f"{got}:coordinator")
+        elif got == "back":
+            print(f"BACK coordinator: beating again (agent-{self.robot})", flush=True)
+        self.coordinator_alive = "" in self._coordinator
+
+    def check_coordinator(self, now: float) -> bool:
+        """Whether the coordinator has just gone silent (its token may be someone's copy)."""
+        if not self._coordinator.expire(now):
+            return False
+        print(f"SILENT coordinator: its token lives, its beats stopped "
+              f"{self._coordinator.lease:.1f} s ago (agent-{self.robot})", flush=True)
+        self.coordinator_alive = False
+        return True
 
     def answer_stopped(self, scan: Scan) -> None:
         self._send_cmd(scan.tick, 0.0, 0.0)
@@ -432,7 +457,9 @@ def run_agent(cfg: AgentConfig, world: World, stop: threading.Event) -> int:
     with team_session(cfg.zenoh, "agent", cfg.robot) as session:
         agent = Agent(cfg, world, session)
         inbox = Inbox(drops=agent.drops)  # overflows show in the agent's drop counts
-        token = _declare(session, agent, cfg, inbox)
+        token, nonce = _declare(session, agent, cfg, inbox)
+        beater = Beater(session, keys.beat(cfg.zenoh.team, "agent", cfg.robot), cfg.keys,
+                        str(cfg.robot), nonce, ("coordinator", "worldsim"))
         from shared.wire.runtime import announce_ready
         announce_ready("agent", robot=cfg.robot, team=cfg.zenoh.team)
         # a process frozen for 3/4 of the lease (SIGSTOP, a hung host) may have been
@@ -447,6 +474,7 @@ def run_agent(cfg: AgentConfig, world: World, stop: threading.Event) -> int:
         finally:
             agent.stop_robot()
             agent.body.close()
+            beater.close()
             token.undeclare()
             print(f"DROPS agent-{cfg.robot} {json.dumps(agent.drops.snapshot(), sort_keys=True)}",
                   flush=True)
@@ -461,6 +489,7 @@ def _declare(session, agent: Agent, cfg: AgentConfig, inbox: Inbox):
     session.declare_subscriber(keys.end(team), inbox.sink(_END))
     session.liveliness().declare_subscriber(keys.alive_any(team, "coordinator"),
                                             inbox.sink(_COORD), history=True)
+    session.declare_subscriber(keys.beat(team, "coordinator"), inbox.sink(_BEAT))
     state_key = keys.agent_state(team, rid)
 
     def on_query(q) -> None:
@@ -470,8 +499,9 @@ def _declare(session, agent: Agent, cfg: AgentConfig, inbox: Inbox):
     session.declare_queryable(state_key, on_query)
     agent.publish_status()
     bare = keys.alive(team, "agent", rid)
-    return session.liveliness().declare_token(keys.alive(
-        team, "agent", rid, cfg.keys.token_proof(bare, ("coordinator", "worldsim"))))
+    proof = cfg.keys.token_proof(bare, ("coordinator", "worldsim"))
+    return session.liveliness().declare_token(keys.alive(team, "agent", rid, proof)), \
+        token_nonce(proof)
 
 
 class _Loop:
@@ -492,6 +522,8 @@ class _Loop:
         self.inbox.wait(0.05)
         self._check_frozen()
         agent.check_stale(time.monotonic())
+        if agent.check_coordinator(time.monotonic()):
+            agent.body.team(False)
         stages: list[bytes] = []
         for kind, sample in self.inbox.drain():
             self._take(kind, sample, stages)
@@ -519,8 +551,14 @@ class _Loop:
         if stages:
             _newest_stage(agent, stages)
         if kind == _COORD:
-            agent.on_coordinator_token(str(sample.key_expr), sample.kind == zenoh.SampleKind.PUT)
+            agent.on_coordinator_token(str(sample.key_expr), sample.kind == zenoh.SampleKind.PUT,
+                                       time.monotonic())
             agent.body.team(agent.coordinator_alive)
+        elif kind == _BEAT:
+            was = agent.coordinator_alive
+            agent.on_coordinator_beat(payload, time.monotonic())
+            if agent.coordinator_alive != was:
+                agent.body.team(agent.coordinator_alive)
         elif kind == _END:
             agent.handle_end(payload)
         else:

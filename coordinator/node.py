@@ -21,12 +21,12 @@ from typing import Callable
 
 import msgpack
 
-from shared.wire.auth import Keyring, Tokens, agent_role
+from shared.wire.auth import Keyring, Presence, Tokens, agent_role, token_nonce
 from shared.wire.stagelog import StageLog
 from coordinator.state import SENDER, CoordinatorState, NewStage, Report, RunEnd
 from shared.wire import keys
-from shared.wire.messages import DecodeError, DropCounter, Event, Pose, Stage, Status, decode, encode
-from shared.wire.runtime import announce_ready, team_session
+from shared.wire.messages import Beat, DecodeError, DropCounter, Event, Pose, Stage, Status, decode, encode
+from shared.wire.runtime import Beater, announce_ready, beat_lease, team_session
 from shared.wire.transport import Inbox, ZenohArgs
 from shared.core.world import World
 
@@ -77,7 +77,8 @@ class Coordinator:
         # who reads what (each gets its own tag: shared.wire.auth)
         self._stage_readers = [agent_role(r) for r in robots] + ["observer"]
         self._end_readers = self._stage_readers + ["worldsim"]
-        self._tokens = {"agent": Tokens(), "worldsim": Tokens()}
+        self._agents = Presence(beat_lease(cfg.zenoh.lease_ms))
+        self._worldsim = Tokens()
         self.run_info = _Run()
         self._queried: set[int] = set()  # whom the restart recovery asked (_WORLD: worldsim)
         self._claims: dict[int, list[str]] = {}  # agents' visited sets, not merged yet
@@ -122,9 +123,13 @@ class Coordinator:
                 s.declare_subscriber(keys.all_status(t), statuses.sink("status"))
                 queries = Inbox(64, self.drops)
                 s.declare_queryable(keys.state(t), queries.sink("query"))
+                beats = Inbox(1024, self.drops)
+                s.declare_subscriber(keys.all_agent_beats(t), beats.sink("beat"))
                 bare = keys.alive(t, SENDER)  # with a proof its readers check (auth)
-                token = s.liveliness().declare_token(keys.alive(
-                    t, SENDER, None, self.keys.token_proof(bare, self._stage_readers)))
+                proof = self.keys.token_proof(bare, self._stage_readers)
+                token = s.liveliness().declare_token(keys.alive(t, SENDER, None, proof))
+                beater = Beater(s, keys.beat(t, SENDER), self.keys, SENDER, token_nonce(proof),
+                                self._stage_readers)
                 self._session = s
                 self._pending: dict[int, tuple[object, float]] = {}
                 self.state.release()  # held again while recovery queries are out
@@ -132,14 +137,15 @@ class Coordinator:
                                next_stage=self.state.next_stage, restart=int(self.restart),
                                log=self.cfg.log)
                 try:
-                    return self._loop(alive, poses, events, statuses, queries)
+                    return self._loop(alive, poses, events, statuses, queries, beats)
                 finally:
+                    beater.close()
                     token.undeclare()
         finally:
             self.log.close()
             self.out(f"DROPS coordinator {json.dumps(self.snapshot()['drops'], sort_keys=True)}")
 
-    def _loop(self, alive, poses, events, statuses, queries) -> int:
+    def _loop(self, alive, poses, events, statuses, queries, beats) -> int:
         st = self.state
         while not self.stop.is_set():
             busy = False
@@ -147,6 +153,12 @@ class Coordinator:
             for smp in _drain(alive):
                 busy = True
                 self._emit(self._on_alive(smp, now))
+            for smp in _drain(beats):
+                self._emit(self._on_beat(smp, now))
+            for ident in self._agents.expire(now):
+                self.out(f"SILENT agent-{ident}: its token lives, its beats stopped "
+                         f"{self._agents.lease:.1f} s ago; left the team")
+                self._emit(st.on_leave(ident, now))
             for smp in _drain(poses):
                 busy = True
                 msg = self._decode(smp, Pose, "pose", "worldsim")
@@ -189,20 +201,38 @@ class Coordinator:
         role, ident, proof = parsed
         put = smp.kind == zenoh.SampleKind.PUT
         if role == "agent" and ident is not None and self._token_ok(key, ident, proof, put):
-            if not self._tokens["agent"].put(ident, key) if put else \
-                    not self._tokens["agent"].delete(ident, key):
+            if not self._agents.put(ident, key, token_nonce(proof), now) if put else \
+                    not self._agents.delete(ident, key):
                 return []  # a restarted agent's new token, or its old one going
             if put:
                 self._query_agent(ident, now)
             return self.state.on_join(ident, now) if put else self.state.on_leave(ident, now)
         if role == "worldsim" and self._token_ok(key, None, proof, put, "worldsim"):
-            if not self._tokens["worldsim"].put("", key) if put else \
-                    not self._tokens["worldsim"].delete("", key):
+            if not self._worldsim.put("", key) if put else \
+                    not self._worldsim.delete("", key):
                 return []
             if put:
                 self._query_world(now)
             return self.state.on_worldsim(put, now)
         return []
+
+    def _on_beat(self, smp, now: float):
+        """An agent's presence beat; one that brings a silent agent back rejoins it."""
+        robot = keys.parse_robot(str(smp.key_expr))
+        msg = self._decode(smp, Beat, "beat", _agent_of(smp))
+        if msg is None or robot is None:
+            return []
+        if msg.sender != str(robot):
+            self.drops.drop("beat_sender")
+            return []
+        got = self._agents.beat(str(robot), msg.token, msg.seq, now)
+        if got.startswith("beat_"):
+            self.drops.drop(got)
+        if got != "back":
+            return []
+        self.out(f"BACK agent-{robot}: beating again")
+        self._query_agent(str(robot), now)
+        return self.state.on_join(str(robot), now)
 
     def _token_ok(self, key: str, ident, proof, put: bool, role: str | None = None) -> bool:
         """An agent's token for an id the world does not have goes to the state (ignored

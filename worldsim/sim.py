@@ -31,9 +31,9 @@ import msgpack
 import zenoh
 
 from shared.wire import keys
-from shared.wire.auth import Keyring, Tokens, agent_role
-from shared.wire.messages import Cmd, Control, DecodeError, DoorState, End, decode, encode
-from shared.wire.runtime import announce_ready, team_session
+from shared.wire.auth import Keyring, Presence, agent_role, token_nonce
+from shared.wire.messages import Beat, Cmd, Control, DecodeError, DoorState, End, decode, encode
+from shared.wire.runtime import announce_ready, beat_lease, team_session
 from shared.wire.transport import Inbox, ZenohArgs, open_session
 from shared.core.world import World
 from worldsim.engine import SENDER, Engine, EngineConfig
@@ -71,7 +71,7 @@ class _Process:
         self.paused = False
         self.late: dict[int, int] = {}
         self.keys = cfg.keys
-        self._agent_tokens = Tokens()
+        self._agents = Presence(beat_lease(cfg.zenoh.lease_ms))  # tokens and beats
         self.ros = None  # worldsim.ros2.RosRobots with --ros2
         bp = dict(encoding="application/msgpack", congestion_control=zenoh.CongestionControl.BLOCK)
         self.pose_pub = {r: session.declare_publisher(keys.pose(self.team, r), **bp)
@@ -84,14 +84,15 @@ class _Process:
         # FifoChannel would block Zenoh's own threads when full, a RingChannel not count
         d = self.engine.drops
         self.cmds, self.controls, self.ends = Inbox(4096, d), Inbox(256, d), Inbox(16, d)
-        self.alive_in, self.queries = Inbox(256, d), Inbox(64, d)
+        self.alive_in, self.queries, self.beats = Inbox(256, d), Inbox(64, d), Inbox(1024, d)
         self._subs = [
             session.declare_subscriber(keys.all_cmds(self.team), self.cmds.sink("cmd")),
             session.declare_subscriber(keys.all_control(self.team), self.controls.sink("control")),
             session.declare_subscriber(keys.end(self.team), self.ends.sink("end")),
             session.liveliness().declare_subscriber(keys.all_alive(self.team),
                                                     self.alive_in.sink("alive"), history=True),
-            session.declare_queryable(keys.world_state(self.team), self.queries.sink("query"))]
+            session.declare_queryable(keys.world_state(self.team), self.queries.sink("query")),
+            session.declare_subscriber(keys.all_agent_beats(self.team), self.beats.sink("beat"))]
         bare = keys.alive(self.team, SENDER)
         self.token = session.liveliness().declare_token(
             keys.alive(self.team, SENDER, None, self.keys.token_proof(bare, ["coordinator"])))
@@ -117,14 +118,16 @@ class _Process:
             if not self._token_ok(who[1], who[2], s.kind == zenoh.SampleKind.PUT):
                 continue
             if s.kind == zenoh.SampleKind.PUT:
-                if self._agent_tokens.put(who[1], str(s.key_expr)) and rid not in self.live:
-                    self.live.add(rid)
-                    # a joining agent gets the doors and its robot's current tick at once
-                    for d in eng.world.doors:
-                        self.publish_door(d.id)
-                    self.publish_robot(rid)
-            elif self._agent_tokens.delete(who[1], str(s.key_expr)):
+                if self._agents.put(who[1], str(s.key_expr), token_nonce(who[2]),
+                                    time.monotonic()) and rid not in self.live:
+                    self._join(rid)
+            elif self._agents.delete(who[1], str(s.key_expr)):
                 self.live.discard(rid)
+        while (s := self.beats.try_recv()) is not None:
+            self.on_beat(s)
+        for ident in self._agents.expire(time.monotonic()):
+            # its token lives (someone's copy?), its beats stopped: wait for it no longer
+            self.live.discard(int(ident))
         while (s := self.controls.try_recv()) is not None:
             self.on_control(s)
         while (s := self.ends.try_recv()) is not None:
@@ -150,6 +153,34 @@ class _Process:
                 body = msgpack.packb(self.state(), use_bin_type=True)
                 q.reply(k, body, encoding="application/msgpack",
                         attachment=self.keys.tag(k, body, ["coordinator", "observer"]))
+
+    def _join(self, rid: int) -> None:
+        self.live.add(rid)
+        # a joining agent gets the doors and its robot's current tick at once
+        for d in self.engine.world.doors:
+            self.publish_door(d.id)
+        self.publish_robot(rid)
+
+    def on_beat(self, s: zenoh.Sample) -> None:
+        """An agent's presence beat; one that brings a silent agent back is waited for again."""
+        rid = keys.parse_robot(str(s.key_expr))
+        drops = self.engine.drops
+        if rid is None or rid not in self.engine.robots:
+            drops.drop("beat:unknown")
+            return
+        if not self.keys.check(s, agent_role(rid)):
+            drops.drop("beat:auth")
+            return
+        try:
+            beat = decode(s.payload.to_bytes(), Beat)
+        except DecodeError:
+            drops.drop("beat")
+            return
+        got = self._agents.beat(str(rid), beat.token, beat.seq, time.monotonic())
+        if got.startswith("beat_"):
+            drops.drop(got)
+        elif got == "back" and rid not in self.live:
+            self._join(rid)
 
     def _token_ok(self, ident: str, proof: str | None, put: bool) -> bool:
         """An agent's token carries its proof for us (counted on its PUT when not)."""

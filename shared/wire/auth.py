@@ -36,9 +36,9 @@ from typing import Iterable
 import msgpack
 
 __all__ = ["PROTOCOL", "Keyring", "TeamKeys", "KeyFileError", "roles_for", "agent_role",
-           "write_key_files", "FIXED_ROLES", "keyring_for", "take_warnings", "Tokens", "owner_of"]
+           "write_key_files", "FIXED_ROLES", "keyring_for", "take_warnings", "Tokens", "Presence", "token_nonce", "owner_of"]
 
-PROTOCOL = 1  # the authentication protocol; in every key, and in every key file
+PROTOCOL = 2  # the authentication protocol; in every key, and in every key file (2: beats)
 FIXED_ROLES = ("coordinator", "worldsim", "operator", "observer")
 _TAG = 16  # bytes of a sample's tag
 _TOKEN_TAG = 8  # bytes of a liveliness token's tag
@@ -267,13 +267,80 @@ class Tokens:
         return True
 
 
+def token_nonce(proof: str | None) -> str:
+    """The nonce of a token proof (`Keyring.token_proof`); "" without one (no keys)."""
+    return proof.split("-", 1)[0] if proof else ""
+
+
+class Presence:
+    """Who of one kind of role is here: a member counts while its current liveliness token
+    lives *and* it beats (`shared.wire.messages.Beat`, every `runtime.BEAT_S`).
+
+    Tokens alone cannot tell: an outsider who declares a copy of a live member's token key
+    keeps that key alive after the member dies (Zenoh aggregates tokens on one key, so the
+    member's own undeclare shows no DELETE). Beats are tagged with the run's keys, bound to
+    the nonce of the member's current token and counted up, so a copy can neither make nor
+    replay them: a member silent for `lease` seconds is gone until it beats again. A new
+    token starts a lease of grace (its first beat may be on the way)."""
+
+    def __init__(self, lease: float):
+        self.lease = lease
+        self._tokens = Tokens()
+        self._beat: dict[str, tuple[str, int, float]] = {}  # id -> (token nonce, seq, time)
+        self._silent: set[str] = set()
+
+    def __contains__(self, ident: str) -> bool:
+        return ident in self._tokens and ident not in self._silent
+
+    def put(self, ident: str, key: str, nonce: str, now: float) -> bool:
+        """A token appeared; True if the id was not present."""
+        was = ident in self
+        self._tokens.put(ident, key)
+        self._beat[ident] = (nonce, -1, now)
+        self._silent.discard(ident)
+        return not was
+
+    def delete(self, ident: str, key: str) -> bool:
+        """A token vanished; True if the id was present and is gone now."""
+        was = ident in self
+        if not self._tokens.delete(ident, key):
+            return False
+        self._beat.pop(ident, None)
+        self._silent.discard(ident)
+        return was
+
+    def beat(self, ident: str, nonce: str, seq: int, now: float) -> str:
+        """Take a beat: "ok", "back" (a silent member is present again), "early" (no token
+        of the id seen yet: not counted, a beat can overtake its token), or the drop
+        reason: "beat_other_token" (not the current token's), "beat_replayed"."""
+        b = self._beat.get(ident)
+        if b is None:
+            return "early"
+        if nonce != b[0]:
+            return "beat_other_token"
+        if seq <= b[1]:
+            return "beat_replayed"
+        self._beat[ident] = (nonce, seq, now)
+        if ident in self._silent:
+            self._silent.discard(ident)
+            return "back"
+        return "ok"
+
+    def expire(self, now: float) -> list[str]:
+        """The members that have just gone silent (no beat for `lease` seconds), sorted."""
+        out = sorted(i for i, (_, _, t) in self._beat.items()
+                     if i not in self._silent and now - t > self.lease)
+        self._silent.update(out)
+        return out
+
+
 def owner_of(keyexpr: str) -> str | None:
     """The role that may publish on `keyexpr` (nashteam/<team>/...), by the key tree."""
     parts = keyexpr.split("/")
     if len(parts) < 3:
         return None
     rest = parts[2:]
-    if rest[0] in ("stage", "end", "state"):
+    if rest[0] in ("stage", "end", "state") or rest == ["beat", "coordinator"]:
         return "coordinator"
     if rest[0] == "agent" and len(rest) > 1:
         return agent_role(rest[1])

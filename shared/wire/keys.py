@@ -5,6 +5,8 @@ Tree (team names and ids are `[a-z0-9_-]`):
     nashteam/<team>/stage                        coordinator -> all    stage input, whole
     nashteam/<team>/agent/<id>/status            agent -> all          stage, vertex, action, digests
     nashteam/<team>/agent/<id>/event             agent -> coordinator  done | failed, stage, vertex
+    nashteam/<team>/agent/<id>/beat              agent -> coordinator  presence beat (auth.Presence)
+    nashteam/<team>/beat/coordinator             coordinator -> agents presence beat
     nashteam/<team>/world/robot/<id>/pose        worldsim -> all       t, x, y, theta, vertex
     nashteam/<team>/world/robot/<id>/scan        worldsim -> agent     t, tick, 8 ranges
     nashteam/<team>/world/robot/<id>/cmd         agent -> worldsim     tick, v, omega
@@ -27,7 +29,7 @@ __all__ = [
     "alive", "all_status", "all_events", "all_poses", "all_scans", "all_cmds", "all_doors",
     "all_control", "all_alive", "all_agent_states", "parse_robot", "parse_door", "parse_alive",
     "parse_alive_proof", "Classifier", "alive_any", "protocol", "all_protocols",
-    "parse_protocol",
+    "parse_protocol", "beat", "all_agent_beats",
 ]
 
 ROOT = "nashteam"
@@ -65,6 +67,17 @@ def status(team: str, robot: int | str) -> str:
 
 def event(team: str, robot: int | str) -> str:
     return f"{team_root(team)}/agent/{check_id(robot, 'robot')}/event"
+
+
+def beat(team: str, role: str, robot: int | str | None = None) -> str:
+    """A member's presence beats: agents' beside their other keys, the coordinator's own."""
+    if role == "agent":
+        return f"{team_root(team)}/agent/{check_id(robot, 'robot')}/beat"
+    return f"{team_root(team)}/beat/{check_id(role, 'role')}"
+
+
+def all_agent_beats(team: str) -> str:
+    return f"{team_root(team)}/agent/*/beat"
 
 
 def agent_state(team: str, robot: int | str) -> str:

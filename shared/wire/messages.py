@@ -18,7 +18,7 @@ import msgpack
 
 __all__ = [
     "SCHEMA", "DecodeError", "Message", "Pose", "Scan", "Cmd", "DoorState", "Control",
-    "Stage", "End", "Status", "Event", "Clock", "Ack", "encode", "decode", "DropCounter",
+    "Stage", "End", "Status", "Event", "Clock", "Ack", "Beat", "encode", "decode", "DropCounter",
 ]
 
 SCHEMA = 1
@@ -247,6 +247,21 @@ class Event(Message):
             raise DecodeError("tick must be >= -1")
         if self.event not in ("done", "failed", "vertex"):
             raise DecodeError(f"unknown event {self.event!r}")
+
+
+@dataclass(frozen=True, slots=True)
+class Beat(Message):
+    """member -> its watchers: still here. `token` is the nonce of the sender's liveliness
+    token (shared.wire.auth.Presence), `seq` counts up from 0 for that token."""
+
+    KIND: ClassVar[str] = "beat"
+    token: str
+    seq: int
+
+    def validate(self) -> None:
+        _nonneg(self.seq, "seq")
+        if len(self.token) > 64:
+            raise DecodeError("token nonce longer than 64 characters")
 
 
 def encode(msg: Message) -> bytes:

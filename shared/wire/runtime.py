@@ -14,11 +14,12 @@ from shared.errors import UsageError
 from shared.wire.supervise import PARENT_ENV, PDEATHSIG_ENV, READY
 
 __all__ = ["stop_event", "announce_ready", "bind_to_parent", "team_session", "protocol_version",
-           "ProtocolMismatch"]
+           "ProtocolMismatch", "Beater", "BEAT_S", "beat_lease"]
 
 _PR_SET_PDEATHSIG = 1
 _WATCH_S = 0.2  # how often the parent watch looks at the parent pid
 _EXIT_GRACE_S = 5.0  # after the parent died, a clean stop may take this long
+BEAT_S = 0.5  # a member's presence beats (shared.wire.auth.Presence) come this often
 
 
 def bind_to_parent(environ=os.environ) -> int | None:
@@ -136,3 +137,45 @@ def team_session(z, role: str, ident: int | None = None):
             yield session
         finally:
             token.undeclare()
+
+
+def beat_lease(lease_ms: int | None) -> float:
+    """Seconds without a beat after which a member whose token lives is taken for gone:
+    well past Zenoh's own lease (which catches dead and frozen processes first), so only a
+    token kept alive by someone else ends this way, and load never does."""
+    from shared.wire.transport import DEFAULT_LEASE_MS
+
+    return max(5.0, 2.5 * (lease_ms or DEFAULT_LEASE_MS) / 1000.0)
+
+
+class Beater:
+    """A member's presence beats (`shared.wire.messages.Beat`) on its own thread, every
+    BEAT_S, tagged for `to`: a thread of their own, so a long plan or a paused world
+    never silences a live member (a frozen process is Zenoh's lease to catch)."""
+
+    def __init__(self, session, key: str, keyring, sender: str, nonce: str, to):
+        from shared.wire.messages import Beat, encode
+
+        self._pub = session.declare_publisher(key)
+        self._key, self._keys, self._to = key, keyring, tuple(to)
+        self._beat = lambda seq: encode(Beat(sender, nonce, seq))
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name="beat", daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        seq = 0
+        while True:
+            body = self._beat(seq)
+            try:
+                self._pub.put(body, attachment=self._keys.tag(self._key, body, self._to))
+            except Exception:  # the session is closing under us
+                return
+            seq += 1
+            if self._stop.wait(BEAT_S):
+                return
+
+    def close(self) -> None:
+        self._stop.set()
+        self._thread.join(2.0)
+        self._pub.undeclare()
