@@ -71,6 +71,7 @@ class _Held:
     plan_ms: float = 0.0
     park: tuple[float, float] | None = None  # with Wait: where to stand (agent.parking)
     bodies: tuple[tuple[float, float], ...] = ()  # robots that left the team
+    route: tuple[str, ...] = ()  # `route`: its own route's goal sectors (Status.route)
 
 
 @dataclass
@@ -184,6 +185,8 @@ class Agent:
             acts = plan.actions if plan.status not in (DONE, UNREACHABLE) else (WAIT,) * len(plan.robots)
             park = acts if act.is_wait else None
             nxt.bodies = tuple(b.position for b in stage.bodies)
+            if plan.routes:
+                nxt.route = plan.routes[plan.robots.index(self.robot)]
             self._check_trapped(stage, me.vertex)
         nxt.plan_ms = (time.perf_counter() - t0) * 1000.0
         if self.pending is not None and self.pending[0] < msg.tick:
@@ -408,7 +411,7 @@ class Agent:
                     self.vertex_id(), h.label, h.stage.digest() if h.stage else "", h.solution,
                     tuple(sorted(self.visited)),
                     "ended" if self.ended else "trapped" if self.trapped else "run",
-                    self.odo.distance, self.odo.energy, h.plan_ms)
+                    self.odo.distance, self.odo.energy, h.plan_ms, h.route)
         self._put(self.pub_status, encode(st), _TO_TEAM)
         with self._lock:
             self._snapshot = {"robot": self.robot, "epoch": st.epoch, "stage": st.stage,

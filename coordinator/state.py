@@ -67,6 +67,7 @@ DOOR_EVIDENCE_M = 2.0
 POSE_HISTORY = 256  # poses kept per robot to check an event against the pose of its tick
 SEEN_MAX = 4096  # remembered events (duplicate detection); older stages' are forgotten first
 IGNORED_MAX = 256  # distinct outsiders' ids counted by name; the rest under "(others)"
+ROUTES_WAIT_S = 1.0  # `route`: an event's stage waits this long at most for members' routes
 
 
 @dataclass(frozen=True, slots=True)
@@ -112,6 +113,7 @@ class RobotView:
     plan_ms: float = 0.0
     status_stage: tuple[int, int] | None = None
     action: str = ""
+    route: tuple[tuple[int, int], tuple[str, ...]] | None = None  # (stage id, its route)
 
 
 @dataclass(slots=True)
@@ -172,7 +174,8 @@ class CoordinatorState:
         self._planner = Planner(world)
         self.failures: dict[tuple[str, str], int] = {}  # edge -> failures since last crossed
         self.tries: Counter[tuple[str, str]] = Counter()  # edge -> failures in the whole run
-        self._deferred: tuple[str, Event] | None = None  # an event's stage, waiting for poses
+        # an event's stage, waiting for poses (and, under `route`, routes until the deadline)
+        self._deferred: tuple[str, Event, float] | None = None
         self._failed: list[Event] = []  # failed events of the current stage, not learned yet
         self.held = False  # the adapter holds the first stage back (restart recovery)
         self.world_lost = False  # worldsim went away mid-run; restage from its new poses
@@ -266,10 +269,10 @@ class CoordinatorState:
             return self.on_tick(now)
         if rv.alive and not had_pose and not self._in_stage(pose.robot):
             return self._restage("join", now)
-        if self._deferred is not None and self._poses_reached(self._deferred[1].tick):
-            reason, ev = self._deferred
-            self._deferred = None
-            return self._restage(reason, now, sender=ev) if self._evident(ev) else []
+        if self._deferred is not None:
+            out = self._try_deferred(now)
+            if self._deferred is None:
+                return out
         if grew:
             return self._check_end()
         return []
@@ -308,10 +311,28 @@ class CoordinatorState:
             self.drops["event_future"] += 1
             return []
         self._remember(seen, cid)
+        deadline = self._deferred[2] if self._deferred is not None else now + ROUTES_WAIT_S
+        self._deferred = (ev.event, ev, deadline)
+        return self._try_deferred(now)
+
+    def _try_deferred(self, now: float) -> list[Output]:
+        """Form the deferred event's stage once every member's pose has reached the event's
+        tick and, under `route`, every member has reported its route for the current stage
+        (so a stage that brings nothing new carries them: `_commitments`) or the wait is
+        over. Members publish their status before their first command of a stage, so in
+        lockstep the routes are there before any event of it: the wait is a bound."""
+        reason, ev, deadline = self._deferred
         if ev.tick >= 0 and not self._poses_reached(ev.tick):
-            self._deferred = (ev.event, ev)  # formed once every member's pose reached ev.tick
             return []
-        return self._restage(ev.event, now, sender=ev) if self._evident(ev) else []
+        if self.planner == "route" and not self._routes_reported() and now < deadline:
+            return []
+        self._deferred = None
+        return self._restage(reason, now, sender=ev) if self._evident(ev) else []
+
+    def _routes_reported(self) -> bool:
+        cid = (self.current.input.epoch, self.current.input.stage)
+        return all((rv := self.robots[m.robot]).route is not None and rv.route[0] == cid
+                   for m in self.current.input.members)
 
     def on_status(self, st: Status, now: float, key_robot: int | None = None) -> list[Output]:
         """An agent's status: its metrics, and the digest checks of the current stage."""
@@ -329,10 +350,18 @@ class CoordinatorState:
             return []
         if not self._in_stage(st.robot):
             return []
-        return self._check_digests(st)
+        if st.input_digest == cur.input.digest():
+            rv.route = ((st.epoch, st.stage), st.route)
+        out = self._check_digests(st)
+        if self._deferred is not None:
+            out += self._try_deferred(now)
+        return out
 
     def on_tick(self, now: float) -> list[Output]:
-        """Time passes: form the first stage when its conditions hold."""
+        """Time passes: form the first stage when its conditions hold, or a deferred one
+        whose wait for routes is over."""
+        if self._deferred is not None and not self.ended and not self.world_lost:
+            return self._try_deferred(now)
         if self.ended or self.current is not None or self.held or not self.worldsim_alive:
             return []
         posed = [r for r, v in self.robots.items() if v.alive and v.pose is not None]
@@ -597,15 +626,19 @@ class CoordinatorState:
                           bodies=bodies, blocked=blocked)
 
     def _commitments(self, ms: list[Member]) -> list[Member]:
-        """Mark where each member has just come from when the stage brings nothing else
-        new (same visited set, beliefs and members as the stage before)."""
+        """When the stage brings nothing else new (same visited set, beliefs and members as
+        the stage before): mark where each member has just come from, and, under `route`,
+        carry every member's route of the stage before if all of them reported one."""
         prev = self.current.input if self.current is not None else None
         beliefs = tuple((d.id, self.beliefs[d.id]) for d in self.world.doors)
         if (prev is None or prev.visited != self.visited_ordered or prev.beliefs != beliefs
                 or [m.robot for m in prev.members] != [m.robot for m in ms]):
             return ms
-        return [replace(m, came_from=old.vertex) if old.vertex != m.vertex else m
-                for m, old in zip(ms, prev.members)]
+        ms = [replace(m, came_from=old.vertex) if old.vertex != m.vertex else m
+              for m, old in zip(ms, prev.members)]
+        if self.planner == "route" and self._routes_reported():
+            ms = [replace(m, route=self.robots[m.robot].route[1]) for m in ms]
+        return ms
 
     def _check_end_for(self, si: StageInput) -> list[Output]:
         if self.ended:

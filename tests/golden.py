@@ -9,6 +9,11 @@ inputs are the ones agents see. Per stage: the input's digest, the solution dige
 a digest of the parking spots (agent.parking) of the robots that wait.
 
     python -m tests.golden > tests/data/golden_agents.json   # record (only on purpose)
+
+Re-recorded once on purpose: when the stages that bring nothing new began to carry each
+member's route (`Member.route`, the `route` planner), the two `route` cases' input and
+solution digests changed on exactly those stages; their joint actions (labels), parking
+spots and every other case stayed the same, checked side by side before recording.
 """
 
 from __future__ import annotations

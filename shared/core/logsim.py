@@ -8,7 +8,9 @@ Two readings of a stage:
   whose new action equals its current one carries on, counted once in its sequence.
 
 Positions are quantised into each stage input exactly as the coordinator does, so a
-logical run and a replica see the same numbers.
+logical run and a replica see the same numbers; as the coordinator does, a stage that
+brings no new visit carries each member's route of the stage before (`Member.route`, the
+`route` planner's).
 """
 
 from __future__ import annotations
@@ -113,10 +115,15 @@ def simulate(world: World, mode: str = "sync", planner: Planner | str | None = N
     run = Run(world.name, mode, ids, distance={r: 0.0 for r in ids}, energy={r: 0.0 for r in ids},
               entries={r: [] for r in ids})
     cap = max_stages or 4 * m.n * max(1, len(ids)) + 10
+    kept = None  # (visited set, routes) of the stage before, for the next if nothing changes
     for n in range(1, cap + 1):
-        stage = replace(first, stage=n, members=st.members(),
-                        visited=tuple(m.ids[v] for v in sorted(st.visited)))
+        visited = tuple(m.ids[v] for v in sorted(st.visited))
+        members = st.members()
+        if kept is not None and kept[0] == visited:  # nothing new: the routes carry on
+            members = tuple(replace(x, route=r) for x, r in zip(members, kept[1]))
+        stage = replace(first, stage=n, members=members, visited=visited)
         plan = planner.plan(stage)
+        kept = (visited, plan.routes) if plan.routes else None
         if plan.status in (DONE, UNREACHABLE):
             run.status = COMPLETE if plan.status == DONE else UNREACHABLE
             run.unreachable = plan.unreachable

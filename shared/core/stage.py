@@ -33,6 +33,10 @@ class Member:
     # the stage before (no visit, belief or membership change); the planners do not send
     # it straight back there (docs/protocol.md, "Commitment")
     came_from: str = ""
+    # beyond the paper, on the same stages: the goal sectors, in order, of the route the
+    # `route` planner gave the member at the stage before, as its agent reported it; the
+    # planner keeps the team's routes when they still cover the goal (docs/protocol.md)
+    route: tuple[str, ...] = ()
 
     @property
     def position(self) -> Point:
@@ -44,6 +48,8 @@ class Member:
 
     def astuple(self) -> list:
         t = [self.robot, self.vertex, self.x_um, self.y_um]
+        if self.route:
+            return t + [self.came_from, list(self.route)]
         return t + [self.came_from] if self.came_from else t  # omitted when empty
 
 
@@ -123,9 +129,12 @@ class StageInput:
         _check(isinstance(team, str) and isinstance(world, str), "team/world")
         _check(_is_int(epoch) and _is_int(stage) and epoch >= 0 and stage >= 0, "epoch/stage")
         _check(isinstance(members, list) and all(
-            isinstance(m, list) and len(m) in (4, 5) and _is_int(m[0]) and isinstance(m[1], str)
+            isinstance(m, list) and len(m) in (4, 5, 6) and _is_int(m[0]) and isinstance(m[1], str)
             and _is_int(m[2]) and _is_int(m[3])
-            and (len(m) == 4 or (isinstance(m[4], str) and m[4])) for m in members), "members")
+            and (len(m) == 4 or (isinstance(m[4], str) and (m[4] or len(m) == 6)))
+            and (len(m) < 6 or (isinstance(m[5], list) and m[5]
+                                and all(isinstance(v, str) for v in m[5]))) for m in members),
+            "members")
         _check(isinstance(visited, list) and all(isinstance(v, str) for v in visited), "visited")
         _check(isinstance(goal, list) and all(isinstance(v, str) for v in goal), "goal")
         _check(isinstance(beliefs, list) and all(
@@ -139,7 +148,8 @@ class StageInput:
             isinstance(e, list) and len(e) == 3 and isinstance(e[0], str)
             and isinstance(e[1], str) and _is_int(e[2]) for e in blocked), "blocked")
         _check(len(t) == 12 or bool(bodies or blocked), "bodies/blocked (empty ones are omitted)")
-        return cls(team, epoch, stage, world, tuple(Member(*m) for m in members),
+        return cls(team, epoch, stage, world,
+                   tuple(Member(*m[:5], *(tuple(m[5]),) if len(m) == 6 else ()) for m in members),
                    tuple(visited), tuple(goal), tuple((b[0], b[1]) for b in beliefs),
                    game, energy, planner, tuple(Body(*b) for b in bodies),
                    tuple((e[0], e[1], e[2]) for e in blocked))

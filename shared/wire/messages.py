@@ -215,11 +215,16 @@ class Status(Message):
     distance: float = 0.0
     energy: float = 0.0
     plan_ms: float = 0.0
+    # `route`: the goal sectors of its own route in that stage's plan, in order; the
+    # coordinator carries them into the next stage when it brings nothing new
+    route: tuple[str, ...] = ()
 
     def validate(self) -> None:
         _positive_id(self.robot)
         if self.sender != str(self.robot):
             raise DecodeError("a status must be sent by its robot")
+        if len(self.route) > 4096:
+            raise DecodeError("a route of more than 4096 sectors")
 
 
 @dataclass(frozen=True, slots=True)

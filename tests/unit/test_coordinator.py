@@ -481,3 +481,33 @@ def test_a_restart_takes_the_agents_visited_claims_only_where_worldsim_saw_them(
     c._merge_claims(0.0)
     assert set(g[:3]) & c.state.visited == {g[0], g[2]}
     assert c.drops.snapshot().get("visited_unconfirmed") == 1 and not c._claims
+
+
+def test_under_route_a_quiet_stage_carries_the_routes_every_member_reported(world):
+    s = started(world, planner="route")
+    st1 = s.current.input
+    assert s.on_status(status(1, st1, route=("s3",)), 0.5, 1) == []
+    s.on_pose(pose(1, vertex="d12", x=3.6, y=2.0, tick=2), 0.9, 1)
+    # robot 1 reached the door (no visit): the stage waits for robot 2's route
+    assert stages(s.on_event(event(1, 1, "done", vertex="d12", x=3.6, y=2.0), 1.0, 1)) == []
+    assert stages(s.on_tick(1.5)) == []
+    (ns,) = stages(s.on_status(status(2, st1), 1.6, 2))  # robot 2's route: none
+    assert [(m.came_from, m.route) for m in ns.input.members] == [("s1", ("s3",)), ("", ())]
+    # the next one: nobody reports; formed when the wait is over, carrying no routes
+    s.on_pose(pose(1, vertex="s1", x=3.4, y=2.0, tick=3), 1.9, 1)
+    assert stages(s.on_event(event(1, 2, "done", vertex="s1", x=3.4, y=2.0), 2.0, 1)) == []
+    assert stages(s.on_tick(2.9)) == []
+    (ns3,) = stages(s.on_tick(3.05))
+    assert ns3.input.members[0].came_from == "d12"
+    assert all(m.route == () for m in ns3.input.members)
+
+
+def test_a_status_for_another_input_carries_no_route(world):
+    s = started(world, planner="route")
+    st1 = s.current.input
+    s.on_status(status(1, st1, input_digest="f" * 64, route=("s3",)), 0.5, 1)
+    s.on_status(status(2, st1), 0.5, 2)
+    s.on_pose(pose(1, vertex="d12", x=3.6, y=2.0, tick=2), 0.9, 1)
+    assert stages(s.on_event(event(1, 1, "done", vertex="d12", x=3.6, y=2.0), 1.0, 1)) == []
+    (ns,) = stages(s.on_tick(2.1))
+    assert all(m.route == () for m in ns.input.members)

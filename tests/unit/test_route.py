@@ -235,6 +235,53 @@ def test_routes_never_change_on_quiet_stages_while_solved_exactly(together):
     assert total > 20
 
 
+def test_routes_never_change_on_quiet_stages_of_medium_offices():
+    """Beyond EXACT_GOALS the local search from where the robots stand found other routes
+    at 1332 of 12236 quiet stages (benchmarks/results/quality.md); the routes a quiet stage
+    carries (Member.route) are kept."""
+    total = 0
+    for seed, together in ((1, False), (2, True), (3, True)):
+        world = generate(16, seed, robots=8, same_sector=together, back_door=0.2)
+        for n in (4, 8):
+            changes, quiet = route_changes(world, tuple(range(1, n + 1)))
+            assert changes == 0, (seed, together, n)
+            total += quiet
+    assert total > 100
+
+
+def test_carried_routes_are_kept_only_while_they_cover_the_goal_exactly():
+    import dataclasses
+
+    world = generate(16, 2, robots=8, same_sector=True, back_door=0.2)
+    run = simulate(world, "event", planner="route", robots=(1, 2, 3, 4))
+    pl = Planner(world)
+    rec = next(r for r in run.stages if any(m.route for m in r.input.members))
+    st = rec.input
+    ctx = _ctx(pl, st)
+    p, routes, _ = R.routes_of(ctx)
+    assert R.committed(p, ctx) == routes  # kept as carried
+    bare = dataclasses.replace(st, members=tuple(dataclasses.replace(m, route=())
+                                                 for m in st.members))
+    fresh = R.solve(*R.build(_ctx(pl, bare))[:1])
+    carried = [list(m.route) for m in st.members]
+    longest = max(range(len(carried)), key=lambda i: len(carried[i]))
+    assert len(carried[longest]) >= 2
+    broken = {
+        "a goal left out": [r[:-1] if i == longest else r for i, r in enumerate(carried)],
+        "a goal twice": [r + carried[longest][:1] if i != longest else r
+                         for i, r in enumerate(carried)],
+        "a visited sector": [r + [st.visited[0]] if i == longest else r
+                             for i, r in enumerate(carried)],
+    }
+    for why, bad in broken.items():
+        alt = dataclasses.replace(st, members=tuple(dataclasses.replace(m, route=tuple(r))
+                                                    for m, r in zip(st.members, bad)))
+        c = _ctx(pl, alt)
+        q, got, _ = R.routes_of(c)
+        assert R.committed(q, c) is None, why
+        assert got == fresh, why  # solved afresh, as without any carried route
+
+
 # ---- determinism across processes --------------------------------------------------
 
 _CHILD = r"""
@@ -273,28 +320,30 @@ def test_replicas_in_two_processes_agree_on_every_digest_of_whole_runs():
 
 # Solution digests of the first stages of bundled and generated worlds under `route`
 # (input digest[:16], solution digest[:16]). A change here changes every replica's
-# answer: regenerate only for an intended change of the planner.
+# answer: regenerate only for an intended change of the planner. (Regenerated when quiet
+# stages began to carry the routes of the stage before: the same joint actions, new input
+# digests on those stages.)
 GOLDEN = {
     "paper-office": [
         ["96f461a10cc10caa", "38856104318fb487"],
-        ["408e3ca028df4755", "5bb27913273ec685"],
-        ["6513eb988dbbba98", "5c28a6768991c21e"],
-        ["e0542dbe3ff68a1a", "53f775068e969d52"],
+        ["1b09f51e45279ac8", "cb99665959430f1f"],
+        ["c49a8c56ff5aabf1", "1c8c47056ff70f86"],
+        ["a87a1d6161372e9a", "67c94a277adda7cc"],
         ["9e95ebada9ea6b91", "487667949187a291"],
     ],
     "gen-16-2-8-together": [
         ["e96347c875d19602", "16c0871c058187a8"],
-        ["8391f98a9ff38b5f", "fea154da9c052fca"],
-        ["b9f5bdd2229d94d3", "569ca569d5e60b8e"],
-        ["9c9adda4f992e4ec", "f0d1c19b6f497454"],
-        ["bf0546749558f4c0", "0077eb9c89e0511e"],
+        ["7727759e79b80f21", "e4df7b9d1b3eae5e"],
+        ["fad7a7a501fa82e0", "cc06da0847c88e7a"],
+        ["07df9c2f51e825b9", "2c04e76d147d9f0c"],
+        ["ba1d8c9b4208bca2", "0c592a2102237885"],
     ],
     "gen-16-5-4-spread": [
         ["496e47501ef23a60", "d0dbf84a85e023e8"],
-        ["5ed37f72f164b40b", "c3df2e2e1e44cf37"],
-        ["f76ff6d3d01d8d2a", "b2f5ee6fa29ee304"],
-        ["bb80387229134115", "8a22c42d7713e6ee"],
-        ["38df1fe9a334f750", "30ec0dd56e67187d"],
+        ["9a889526e0602d64", "25285086c25821df"],
+        ["99be84b49b8bc242", "4da22fe178791b29"],
+        ["6b0e1ef9aa793416", "9e78b2357f0a80a2"],
+        ["1247ca435e34734b", "e12fc1e45bfb5bf9"],
     ],
 }
 

@@ -47,6 +47,8 @@ class Choice:
     actions: tuple[Action, ...]
     cost: int | None  # the planner's own objective where it has one, else the paper's I
     stall: bool
+    # `route`: each member's route, its goal sectors in order (vertex indices); () otherwise
+    routes: tuple[tuple[int, ...], ...] = ()
 
 
 PlannerFn = Callable[[Context], Choice]
@@ -64,6 +66,7 @@ class Plan:
     status: str
     unreachable: tuple[str, ...]
     solution_digest: str
+    routes: tuple[tuple[str, ...], ...] = ()  # per member, as Choice.routes (sector ids)
 
     def action_of(self, robot: int) -> Action:
         return self.actions[self.robots.index(robot)]

@@ -112,12 +112,14 @@ class Planner:
             raise PlanError(str(e)) from None
         choice = fn(Context(stage, m, game, verts, unexplored, self.solver, horizon))
         acts, cost, status = choice.actions, choice.cost, OK
+        routes = tuple(tuple(m.ids[g] for g in r) for r in choice.routes)
         if choice.stall:
             acts, cost, status = self._stall_break(m, verts, unexplored), None, STALL
+            routes = ()
         shared = share_doors(m, stage, verts, acts) if self.bodies else acts
         if shared != acts:  # bodies would meet in a door: not the paper's cost any more
             acts, cost = shared, None
-        return self._result(stage, m, verts, robots, acts, cost, status, ())
+        return self._result(stage, m, verts, robots, acts, cost, status, (), routes)
 
     def _stall_break(self, m: Model, verts, unexplored: frozenset[int]) -> tuple[Action, ...]:
         """The robot nearest an unexplored goal sector takes the first step of its path."""
@@ -130,7 +132,8 @@ class Planner:
         act = next(a for a in m.actions(v) if a.target == step)
         return tuple(act if k == i else WAIT for k in range(len(verts)))
 
-    def _result(self, stage, m, verts, robots, acts, cost, status, unreachable) -> Plan:
+    def _result(self, stage, m, verts, robots, acts, cost, status, unreachable,
+                routes=()) -> Plan:
         labels = tuple(m.label(v, a) for v, a in zip(verts, acts))
         return Plan(stage, robots, acts, labels, cost, status, unreachable,
-                    solution_digest(stage.digest(), robots, labels))
+                    solution_digest(stage.digest(), robots, labels), routes)

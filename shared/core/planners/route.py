@@ -52,6 +52,13 @@ The effort is bounded by counts (kicks, patience, BUDGET route evaluations), nev
 clock, and every choice is an integer comparison in a fixed order: the same stage input
 gives the same routes, bit for bit, on every machine. Finally the sectors a route enters
 on the way anyway are placed canonically (`canonical`).
+
+Commitment. A stage that brings no new visit, belief or membership carries every member's
+route of the stage before (`Member.route`, relayed by the coordinator from the agents'
+statuses; the logical simulator does the same); while those still cover the problem they
+are the stage's routes (`committed`), so the robots keep their routes between visits
+(the search from the robots' new positions found other routes at 11 % of such stages) and
+those stages cost no search.
 """
 
 from __future__ import annotations
@@ -65,7 +72,7 @@ from shared.core.planners.base import Choice, Context
 from shared.core.planners.timegraph import HOPS, UNREACHED, State, time_graph
 
 __all__ = ["BUDGET", "KICKS", "RUIN", "EXACT_GOALS", "Problem", "build", "solve", "exact",
-           "route_weights", "essential", "canonical", "routes_of", "plan_route"]
+           "route_weights", "essential", "canonical", "committed", "routes_of", "plan_route"]
 
 BUDGET = 60_000  # route evaluations per stage at most (constructions and descents included)
 KICKS = 60  # ruin-and-recreate kicks at most
@@ -773,10 +780,35 @@ def _chain(p: Problem, s: int, route) -> int:
     return w
 
 
+def committed(p: Problem, ctx: Context) -> list[list[int]] | None:
+    """The routes the stage's members carry (`Member.route`: the routes of the stage before,
+    on a stage that brings no new visit, belief or membership), in `p`'s goal indices, when
+    they still cover `p`: every goal on exactly one route, every route drivable from its
+    robot's state. Else None (no member carries one, or they do not fit: solve afresh)."""
+    carried = [x.route for x in ctx.stage.members]
+    if not any(carried):
+        return None
+    index = {ctx.model.ids[g]: k for k, g in enumerate(p.goals)}
+    if any(v not in index for r in carried for v in r):
+        return None
+    routes = [[index[v] for v in r] for r in carried]
+    if sorted(g for r in routes for g in r) != list(range(len(p.goals))):
+        return None
+    for s, r in zip(p.starts, routes):
+        for g in r:
+            if p.W[s][g] >= _FAR:
+                return None
+            s = p.E[s][g]
+    return routes
+
+
 def routes_of(ctx: Context, budget: int = BUDGET) -> tuple[Problem, list[list[int]], list]:
-    """The stage's problem, every robot's route and its Reach (first operators)."""
+    """The stage's problem, every robot's route and its Reach (first operators): the routes
+    the members carry when they still fit (`committed`: robots keep their routes while a
+    stage changes nothing but where they are), else a fresh solution."""
     p, reaches = build(ctx)
-    return p, solve(p, budget), reaches
+    kept = committed(p, ctx)
+    return p, (solve(p, budget) if kept is None else kept), reaches
 
 
 def plan_route(ctx: Context) -> Choice:
@@ -786,4 +818,5 @@ def plan_route(ctx: Context) -> Choice:
         a = next((r.action[p.goals[g]] for g in route if r.action[p.goals[g]] is not None), None)
         acts.append(WAIT if a is None else a)
     span = max(route_weights(p, routes), default=0)
-    return Choice(tuple(acts), span // HOPS, all(a.is_wait for a in acts))
+    return Choice(tuple(acts), span // HOPS, all(a.is_wait for a in acts),
+                  tuple(tuple(p.goals[g] for g in r) for r in routes))
