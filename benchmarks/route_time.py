@@ -37,7 +37,7 @@ def pct(xs: list[float], q: float) -> float:
 
 
 def measure(rooms: int, seeds: int, n: int, together: bool) -> dict:
-    cpu, wall, first_cpu, goals = [], [], [], []
+    cpu, wall, first_cpu, goals, fresh = [], [], [], [], []
     for seed in range(1, seeds + 1):
         world = generate(rooms, seed, robots=8, same_sector=together, back_door=0.2)
         run = simulate(world, "event", planner="route", robots=tuple(range(1, n + 1)))
@@ -49,9 +49,11 @@ def measure(rooms: int, seeds: int, n: int, together: bool) -> dict:
             cpu.append(1e3 * c)
             wall.append(1e3 * w)
             goals.append(len(set(rec.input.goal) - set(rec.input.visited)))
+            if not any(m.route for m in rec.input.members):  # solved afresh, not carried
+                fresh.append(1e3 * c)
             if k == 0:
                 first_cpu.append(1e3 * c)
-    return dict(cpu=cpu, wall=wall, first=first_cpu, goals=goals)
+    return dict(cpu=cpu, wall=wall, first=first_cpu, goals=goals, fresh=fresh)
 
 
 def main(argv=None) -> int:
@@ -75,9 +77,12 @@ def main(argv=None) -> int:
          "CPU time is the replica's own need, wall time includes waiting for the core).", "",
          f"Offices: `generate({a.rooms}, seed, back_door=0.2)`, seeds 1..{seeds}; every stage of "
          "each logical run (event mode) planned again in order by one fresh replica.", "",
+         "Stages that carry the routes of the stage before (nothing new: `route.committed`) "
+         "keep them and need no search; the `solved afresh` columns are the other stages alone.",
+         "",
          "| robots | start | stages | CPU median ms | CPU p90 | CPU p99 | CPU max | first stage CPU (median) "
-         "| wall median ms | wall p99 | target |",
-         "|---|---|---|---|---|---|---|---|---|---|---|"]
+         "| wall median ms | wall p99 | solved afresh: stages, CPU median, p99 | target |",
+         "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for n in teams:
         for together in (True, False):
             r = measure(a.rooms, seeds, n, together)
@@ -86,14 +91,16 @@ def main(argv=None) -> int:
             L.append(f"| {n} | {'together' if together else 'spread'} | {len(c)} | "
                      f"{statistics.median(c):.1f} | {pct(c, 0.9):.1f} | {pct(c, 0.99):.1f} | "
                      f"{max(c):.1f} | {statistics.median(r['first']):.1f} | "
-                     f"{statistics.median(w):.1f} | {pct(w, 0.99):.1f} | {target} |")
+                     f"{statistics.median(w):.1f} | {pct(w, 0.99):.1f} | "
+                     f"{len(r['fresh'])}, {statistics.median(r['fresh']):.1f}, "
+                     f"{pct(r['fresh'], 0.99):.1f} | {target} |")
             print(L[-1], flush=True)
             by: dict[int, list[float]] = {}
             for g, x in zip(r["goals"], c):
                 by.setdefault(g, []).append(x)
             L.append(f"|  | by unexplored sectors (CPU median ms) | "
                      + ", ".join(f"{g}: {statistics.median(v):.0f}" for g, v in sorted(by.items()))
-                     + " | | | | | | | | |")
+                     + " | | | | | | | | | |")
     L.append("")
     L.append(f"Load average at the end: {os.getloadavg()[0]:.1f}.")
     text = "\n".join(L) + "\n"
