@@ -13,7 +13,7 @@ DIR gets (JSON, which is JSON5):
                        mode client, connect to the router, that role's credentials
 The ACL lets, on nashteam/<team>/...:
     worldsim     publish world/**, serve world/state, token alive/worldsim (and proto/*/worldsim)
-    coordinator  publish stage and end, serve state, token alive/coordinator
+    coordinator  publish stage, end and beat/coordinator, serve state, token alive/coordinator
     agent <id>   publish agent/<id>/** and world/robot/<id>/cmd, serve agent/<id>/state,
                  token alive/agent/<id>
     operator     publish world/control/** (doors, pause)
@@ -56,7 +56,7 @@ def access_control(team: str, robots: list[str]) -> dict:
         _rule("worldsim-write", "ingress", ["put", "delete"], [f"{root}/world/**"]),
         _rule("worldsim-serve", "ingress", ["declare_queryable", "reply"], [f"{root}/world/state"]),
         _rule("worldsim-token", "ingress", ["liveliness_token"], [f"{root}/alive/worldsim", f"{root}/alive/worldsim/*", f"{root}/proto/*/worldsim"]),
-        _rule("coordinator-write", "ingress", ["put", "delete"], [f"{root}/stage", f"{root}/end"]),
+        _rule("coordinator-write", "ingress", ["put", "delete"], [f"{root}/stage", f"{root}/end", f"{root}/beat/coordinator"]),
         _rule("coordinator-serve", "ingress", ["declare_queryable", "reply"], [f"{root}/state"]),
         _rule("coordinator-token", "ingress", ["liveliness_token"], [f"{root}/alive/coordinator", f"{root}/alive/coordinator/*", f"{root}/proto/*/coordinator"]),
         _rule("operator-write", "ingress", ["put"], [f"{root}/world/control/**"]),

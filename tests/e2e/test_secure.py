@@ -105,6 +105,9 @@ def test_secure_team_completes_and_the_acl_drops_forged_puts(tmp_path):
             assert any(k.endswith("/stage") for k, _ in got)
             assert any(k.endswith("/world/robot/3/pose") for k, _ in got)
             assert f"nashteam/{TEAM}/alive/agent/2" in tokens
+            # presence beats pass the ACL both ways (else members go SILENT after 5 s)
+            assert any(k == f"nashteam/{TEAM}/beat/coordinator" for k, _ in got)
+            assert any(k == f"nashteam/{TEAM}/agent/3/beat" for k, _ in got)
         codes = sup.stop_all()
     assert all(c == 0 for c in codes.values()), codes
     summary = json.loads((tmp_path / "summary.json").read_text())
