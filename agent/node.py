@@ -411,7 +411,8 @@ class Agent:
                     self.vertex_id(), h.label, h.stage.digest() if h.stage else "", h.solution,
                     tuple(sorted(self.visited)),
                     "ended" if self.ended else "trapped" if self.trapped else "run",
-                    self.odo.distance, self.odo.energy, h.plan_ms, h.route)
+                    self.odo.distance, self.odo.energy, h.plan_ms, h.route,
+                    "" if h.action.is_wait else f"{h.action.op} {self.model.ids[h.action.target]}")
         self._put(self.pub_status, encode(st), _TO_TEAM)
         with self._lock:
             self._snapshot = {"robot": self.robot, "epoch": st.epoch, "stage": st.stage,

@@ -113,7 +113,8 @@ class RobotView:
     plan_ms: float = 0.0
     status_stage: tuple[int, int] | None = None
     action: str = ""
-    route: tuple[tuple[int, int], tuple[str, ...]] | None = None  # (stage id, its route)
+    # `route`: (stage id, its route, its action "<op> <target>") from its status of that stage
+    route: tuple[tuple[int, int], tuple[str, ...], str] | None = None
 
 
 @dataclass(slots=True)
@@ -351,7 +352,7 @@ class CoordinatorState:
         if not self._in_stage(st.robot):
             return []
         if st.input_digest == cur.input.digest():
-            rv.route = ((st.epoch, st.stage), st.route)
+            rv.route = ((st.epoch, st.stage), st.route, st.doing)
         out = self._check_digests(st)
         if self._deferred is not None:
             out += self._try_deferred(now)
@@ -615,6 +616,8 @@ class CoordinatorState:
                 p = self._pose_at(r, sender.tick) or p
             ms.append(Member.at(r, p.vertex, Point(p.x, p.y)))
         ms = self._commitments(ms)
+        if self.planner == "route" and self.current is not None:
+            ms = self._in_progress(ms, sender)
         bodies = tuple(Body(r, qpos(v.pose.x), qpos(v.pose.y)) for r, v in sorted(self.robots.items())
                        if v.pose is not None and r not in members)
         blocked = tuple(sorted((a, b, c) for (a, b), c in self.failures.items() if c > 0))
@@ -639,6 +642,20 @@ class CoordinatorState:
         if self.planner == "route" and self._routes_reported():
             ms = [replace(m, route=self.robots[m.robot].route[1]) for m in ms]
         return ms
+
+    def _in_progress(self, ms: list[Member], sender: Event | None) -> list[Member]:
+        """Under `route`: every member but the event's sender carries the action its status
+        of the current stage reported (`Member.doing`); the planner lets it finish that
+        operator first (ignored where it is finished or no longer admissible)."""
+        cid = (self.current.input.epoch, self.current.input.stage)
+        out = []
+        for m in ms:
+            rep = self.robots[m.robot].route
+            if rep is not None and rep[0] == cid and rep[2] and (
+                    sender is None or sender.robot != m.robot):
+                m = replace(m, doing=rep[2])
+            out.append(m)
+        return out
 
     def _check_end_for(self, si: StageInput) -> list[Output]:
         if self.ended:

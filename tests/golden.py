@@ -10,10 +10,11 @@ a digest of the parking spots (agent.parking) of the robots that wait.
 
     python -m tests.golden > tests/data/golden_agents.json   # record (only on purpose)
 
-Re-recorded once on purpose: when the stages that bring nothing new began to carry each
-member's route (`Member.route`, the `route` planner), the two `route` cases' input and
-solution digests changed on exactly those stages; their joint actions (labels), parking
-spots and every other case stayed the same, checked side by side before recording.
+Re-recorded twice on purpose, for the two `route` cases only: when the stages that bring
+nothing new began to carry each member's route (`Member.route`), and when every member in
+the middle of an operator began to carry it (`Member.doing`). Their input and solution
+digests changed on exactly the stages that carry them; their joint actions (labels),
+parking spots and every other case stayed the same, checked side by side before recording.
 """
 
 from __future__ import annotations

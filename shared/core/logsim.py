@@ -10,7 +10,8 @@ Two readings of a stage:
 Positions are quantised into each stage input exactly as the coordinator does, so a
 logical run and a replica see the same numbers; as the coordinator does, a stage that
 brings no new visit carries each member's route of the stage before (`Member.route`, the
-`route` planner's).
+`route` planner's), and under `route` every member that did not finish carries the operator
+it is in the middle of (`Member.doing`).
 """
 
 from __future__ import annotations
@@ -121,6 +122,10 @@ def simulate(world: World, mode: str = "sync", planner: Planner | str | None = N
         members = st.members()
         if kept is not None and kept[0] == visited:  # nothing new: the routes carry on
             members = tuple(replace(x, route=r) for x, r in zip(members, kept[1]))
+        if kind == "route":  # who is in the middle of an operator finishes it first
+            members = tuple(replace(x, doing=f"{a.op} {m.ids[a.target]}")
+                            if a is not None and not a.is_wait else x
+                            for x, a in zip(members, st.current))
         stage = replace(first, stage=n, members=members, visited=visited)
         plan = planner.plan(stage)
         kept = (visited, plan.routes) if plan.routes else None

@@ -37,6 +37,10 @@ class Member:
     # `route` planner gave the member at the stage before, as its agent reported it; the
     # planner keeps the team's routes when they still cover the goal (docs/protocol.md)
     route: tuple[str, ...] = ()
+    # beyond the paper, `route` only: the operator the member is in the middle of (it did
+    # not finish at the event that formed this stage), "<op> <target vertex id>"; the
+    # `route` planner lets it finish before anything else (docs/protocol.md, "Commitment")
+    doing: str = ""
 
     @property
     def position(self) -> Point:
@@ -47,10 +51,14 @@ class Member:
         return cls(robot, vertex, qpos(p[0]), qpos(p[1]), came_from)
 
     def astuple(self) -> list:
+        """[robot, vertex, x, y] and then, each only when it or one after it is set,
+        came_from, route, doing (so a member without them encodes as before)."""
         t = [self.robot, self.vertex, self.x_um, self.y_um]
+        if self.doing:
+            return t + [self.came_from, list(self.route), self.doing]
         if self.route:
             return t + [self.came_from, list(self.route)]
-        return t + [self.came_from] if self.came_from else t  # omitted when empty
+        return t + [self.came_from] if self.came_from else t
 
 
 @dataclass(frozen=True, slots=True)
@@ -128,13 +136,7 @@ class StageInput:
         bodies, blocked = t[12:] if len(t) == 14 else ([], [])
         _check(isinstance(team, str) and isinstance(world, str), "team/world")
         _check(_is_int(epoch) and _is_int(stage) and epoch >= 0 and stage >= 0, "epoch/stage")
-        _check(isinstance(members, list) and all(
-            isinstance(m, list) and len(m) in (4, 5, 6) and _is_int(m[0]) and isinstance(m[1], str)
-            and _is_int(m[2]) and _is_int(m[3])
-            and (len(m) == 4 or (isinstance(m[4], str) and (m[4] or len(m) == 6)))
-            and (len(m) < 6 or (isinstance(m[5], list) and m[5]
-                                and all(isinstance(v, str) for v in m[5]))) for m in members),
-            "members")
+        _check(isinstance(members, list) and all(_member_ok(m) for m in members), "members")
         _check(isinstance(visited, list) and all(isinstance(v, str) for v in visited), "visited")
         _check(isinstance(goal, list) and all(isinstance(v, str) for v in goal), "goal")
         _check(isinstance(beliefs, list) and all(
@@ -149,7 +151,8 @@ class StageInput:
             and isinstance(e[1], str) and _is_int(e[2]) for e in blocked), "blocked")
         _check(len(t) == 12 or bool(bodies or blocked), "bodies/blocked (empty ones are omitted)")
         return cls(team, epoch, stage, world,
-                   tuple(Member(*m[:5], *(tuple(m[5]),) if len(m) == 6 else ()) for m in members),
+                   tuple(Member(*m[:5], *((tuple(m[5]),) if len(m) >= 6 else ()), *m[6:])
+                         for m in members),
                    tuple(visited), tuple(goal), tuple((b[0], b[1]) for b in beliefs),
                    game, energy, planner, tuple(Body(*b) for b in bodies),
                    tuple((e[0], e[1], e[2]) for e in blocked))
@@ -197,6 +200,19 @@ def solution_digest(stage_digest: str, robots: tuple[int, ...], labels: tuple[st
 
 def _is_int(x) -> bool:
     return isinstance(x, int) and not isinstance(x, bool)
+
+
+def _member_ok(m) -> bool:
+    """A member's list in its one canonical form (Member.astuple)."""
+    if not (isinstance(m, list) and 4 <= len(m) <= 7 and _is_int(m[0]) and isinstance(m[1], str)
+            and _is_int(m[2]) and _is_int(m[3])):
+        return False
+    if len(m) >= 5 and not (isinstance(m[4], str) and (m[4] or len(m) > 5)):
+        return False
+    if len(m) >= 6 and not (isinstance(m[5], list) and all(isinstance(v, str) for v in m[5])
+                            and (m[5] or len(m) > 6)):
+        return False
+    return len(m) < 7 or (isinstance(m[6], str) and bool(m[6]))
 
 
 def _check(ok: bool, what: str) -> None:

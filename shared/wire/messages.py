@@ -218,6 +218,7 @@ class Status(Message):
     # `route`: the goal sectors of its own route in that stage's plan, in order; the
     # coordinator carries them into the next stage when it brings nothing new
     route: tuple[str, ...] = ()
+    doing: str = ""  # its action for that stage, "<op> <target vertex id>" ("" for Wait)
 
     def validate(self) -> None:
         _positive_id(self.robot)

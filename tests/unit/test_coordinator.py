@@ -511,3 +511,18 @@ def test_a_status_for_another_input_carries_no_route(world):
     assert stages(s.on_event(event(1, 1, "done", vertex="d12", x=3.6, y=2.0), 1.0, 1)) == []
     (ns,) = stages(s.on_tick(2.1))
     assert all(m.route == () for m in ns.input.members)
+
+
+def test_under_route_every_member_but_the_sender_carries_its_operator_in_progress(world):
+    s = started(world, planner="route")
+    st1 = s.current.input
+    s.on_status(status(1, st1, route=("s3",), doing="FD d12"), 0.5, 1)
+    s.on_status(status(2, st1, doing="FD d23"), 0.5, 2)
+    s.on_pose(pose(1, vertex="d12", x=3.6, y=2.0, tick=2), 0.9, 1)
+    (ns,) = stages(s.on_event(event(1, 1, "done", vertex="d12", x=3.6, y=2.0), 1.0, 1))
+    assert [m.doing for m in ns.input.members] == ["", "FD d23"]  # robot 1 finished
+    other = started(world)  # the other planners' stages are as before
+    other.on_status(status(2, other.current.input, doing="FD d23"), 0.5, 2)
+    other.on_pose(pose(1, vertex="d12", x=3.6, y=2.0, tick=2), 0.9, 1)
+    (ns2,) = stages(other.on_event(event(1, 1, "done", vertex="d12", x=3.6, y=2.0), 1.0, 1))
+    assert all(m.doing == "" and m.route == () for m in ns2.input.members)

@@ -139,6 +139,53 @@ def test_route_never_beats_the_optimum_and_matches_it_on_small_offices(together)
     assert sorted(ratios)[len(ratios) // 2] <= 1.0 + 1e-4
 
 
+@pytest.mark.parametrize("rooms,seed,teams", [(5, 9, (4, 5, 6, 7, 8)), (5, 15, (2,)),
+                                              (16, 9, (6, 7, 8)), (16, 14, (6,))])
+def test_route_never_beats_the_optimum_or_a_bound_on_the_teams_that_did(rooms, seed, teams):
+    """These teams (robots starting together) beat the offline optimum (small offices) or the
+    lower bound (medium) by up to 0.9 %: a robot that re-decided in the middle of an
+    operator took a bent path the operator model of the optimum and the bounds has no
+    states for. An operator in progress is now finished first (Member.doing)."""
+    from shared.core.planners.bounds import lower_bound
+
+    world = generate(rooms, seed, robots=8, same_sector=True, back_door=0.2)
+    m = Planner(world).model()
+    for n in teams:
+        starts = [r for r in world.robots if r.id <= n]
+        verts = [m.index[r.sector] for r in starts]
+        un = frozenset(m.goal) - set(verts)
+        pos = [r.position for r in starts]
+        best = optimal_makespan(m, verts, pos, un) if rooms == 5 else \
+            lower_bound(m, verts, pos, un, milp_goals=0, milp_robots=99).value
+        run = simulate(world, "event", planner="route", robots=tuple(range(1, n + 1)))
+        assert run.status == "complete"
+        assert run.makespan >= best - 1e-6 * (len(run.stages) + 1), (n, run.makespan, best)
+
+
+def test_a_member_in_the_middle_of_an_operator_finishes_it_first():
+    import dataclasses
+
+    world = generate(16, 9, robots=8, same_sector=True, back_door=0.2)
+    run = simulate(world, "event", planner="route", robots=tuple(range(1, 7)))
+    pl = Planner(world)
+    busy = [(rec, i) for rec in run.stages for i, x in enumerate(rec.input.members) if x.doing]
+    assert len(busy) > 20
+    for rec, i in busy:
+        x = rec.input.members[i]
+        ctx = _ctx(pl, rec.input)
+        a = R.doing(ctx, i)
+        if a is not None:  # still admissible and not finished: it is the member's action
+            assert f"{a.op} {ctx.model.ids[a.target]}" == x.doing
+            assert pl.plan(rec.input).actions[i] == a
+    # an operator that is not admissible from the member's vertex is ignored
+    rec, i = busy[0]
+    bad = dataclasses.replace(rec.input, members=tuple(
+        dataclasses.replace(x, doing="GT nowhere") if k == i else x
+        for k, x in enumerate(rec.input.members)))
+    assert R.doing(_ctx(pl, bad), i) is None
+    pl.plan(bad)
+
+
 def _reachable(world, beliefs) -> bool:
     m = Planner(world).model(tuple((d, round(p * 1e6)) for d, p in beliefs.items()))
     starts = [m.index[r.sector] for r in world.robots]
@@ -321,29 +368,30 @@ def test_replicas_in_two_processes_agree_on_every_digest_of_whole_runs():
 # Solution digests of the first stages of bundled and generated worlds under `route`
 # (input digest[:16], solution digest[:16]). A change here changes every replica's
 # answer: regenerate only for an intended change of the planner. (Regenerated when quiet
-# stages began to carry the routes of the stage before: the same joint actions, new input
-# digests on those stages.)
+# stages began to carry the routes of the stage before, and again when members in the
+# middle of an operator began to carry it (Member.doing): the same joint actions on these
+# stages both times, compared side by side; new input digests.)
 GOLDEN = {
     "paper-office": [
         ["96f461a10cc10caa", "38856104318fb487"],
-        ["1b09f51e45279ac8", "cb99665959430f1f"],
-        ["c49a8c56ff5aabf1", "1c8c47056ff70f86"],
-        ["a87a1d6161372e9a", "67c94a277adda7cc"],
-        ["9e95ebada9ea6b91", "487667949187a291"],
+        ["20391c41471c3cb2", "7b9fb856754eb3ff"],
+        ["494e5775015b5e3c", "445a8736f1b9c85f"],
+        ["c32f4d0b4ce96bfa", "46bdc4f0b50b25e3"],
+        ["9b3e3ef22972e270", "d69abdca611535a4"],
     ],
     "gen-16-2-8-together": [
         ["e96347c875d19602", "16c0871c058187a8"],
-        ["7727759e79b80f21", "e4df7b9d1b3eae5e"],
-        ["fad7a7a501fa82e0", "cc06da0847c88e7a"],
-        ["07df9c2f51e825b9", "2c04e76d147d9f0c"],
-        ["ba1d8c9b4208bca2", "0c592a2102237885"],
+        ["09c8664a3c66f5ba", "979682ffc8a827d9"],
+        ["a77197d5ab62e1f3", "8622e58025536583"],
+        ["b7909d8e920cb793", "02d87ab52a9b469e"],
+        ["8b9738bedaf5803e", "7b5883345c0b3fac"],
     ],
     "gen-16-5-4-spread": [
         ["496e47501ef23a60", "d0dbf84a85e023e8"],
-        ["9a889526e0602d64", "25285086c25821df"],
-        ["99be84b49b8bc242", "4da22fe178791b29"],
-        ["6b0e1ef9aa793416", "9e78b2357f0a80a2"],
-        ["1247ca435e34734b", "e12fc1e45bfb5bf9"],
+        ["e379c5c11e27b43e", "4c9236ab60b992ee"],
+        ["ef1d7823a6e86e3f", "2f54e1b5867d6e8c"],
+        ["fe3223249e576e6d", "2cf80912869a7977"],
+        ["d1841915f792ad60", "992350c05c6878b7"],
     ],
 }
 

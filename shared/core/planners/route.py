@@ -58,21 +58,28 @@ route of the stage before (`Member.route`, relayed by the coordinator from the a
 statuses; the logical simulator does the same); while those still cover the problem they
 are the stage's routes (`committed`), so the robots keep their routes between visits
 (the search from the robots' new positions found other routes at 11 % of such stages) and
-those stages cost no search.
+those stages cost no search. A member in the middle of an operator (`Member.doing`: it did
+not finish at the stage's event) finishes it first; its route starts where it ends. So every
+path is a chain of whole operators, as the offline optimum's (`optimal`) and the lower
+bounds' are, and no run can beat them (a robot re-deciding mid-drive took bent paths those
+models have no states for: 12 of 480 teams beat them by up to 0.9 %).
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 
-from shared.core.actions import WAIT, Action
+from shared.core.actions import FD, WAIT, Action
 from shared.core.planners.base import Choice, Context
 from shared.core.planners.timegraph import HOPS, UNREACHED, State, time_graph
+from shared.core.quant import q, qpos, unqpos
+from shared.core.world import Point
 
 __all__ = ["BUDGET", "KICKS", "RUIN", "EXACT_GOALS", "Problem", "build", "solve", "exact",
-           "route_weights", "essential", "canonical", "committed", "routes_of", "plan_route"]
+           "route_weights", "essential", "canonical", "committed", "doing", "routes_of", "plan_route"]
 
 BUDGET = 60_000  # route evaluations per stage at most (constructions and descents included)
 KICKS = 60  # ruin-and-recreate kicks at most
@@ -101,10 +108,43 @@ class Problem:
     goals: tuple[int, ...]
 
 
+def doing(ctx: Context, i: int) -> Action | None:
+    """Member i's operator in progress (`Member.doing`), when it is still one of the
+    operators its vertex admits and not finished; else None (the member decides afresh)."""
+    d = ctx.stage.members[i].doing
+    op, _, tid = d.partition(" ")
+    t = ctx.model.index.get(tid) if d else None
+    if t is None or t == ctx.verts[i]:
+        return None
+    a = Action(op, t)
+    return a if a in ctx.model.actions(ctx.verts[i]) else None
+
+
+def _finish(tg, s: State, a: Action) -> tuple[State, int]:
+    """The state operator `a` in progress from state s ends at, and the weight of the
+    drive left (FindDoor alone: the time graph's FindDoor moves go on through the door)."""
+    if a.op == FD:
+        m = tg.model
+        p = Point(unqpos(s[1]), unqpos(s[2]))
+        e = m.end_point(s[0], a, p)
+        return (a.target, qpos(e[0]), qpos(e[1])), HOPS * q(math.hypot(e[0] - p[0], e[1] - p[1])) + 1
+    w, _, x = next(mv for mv in tg.moves(s) if mv[1] == a)
+    return x, w
+
+
 def build(ctx: Context, expected: bool = True) -> tuple[Problem, list]:
-    """The stage's Problem, and per robot its Reach (for the first operators)."""
+    """The stage's Problem, and per robot its Reach (for the first operators). A member in
+    the middle of an operator (`doing`) starts where that operator ends: its start row is
+    that state's, every weight plus the drive left, so its routes pay for the drive once."""
     tg = time_graph(ctx.model, expected)
-    starts_st: list[State] = [(v, x.x_um, x.y_um) for v, x in zip(ctx.verts, ctx.stage.members)]
+    starts_st: list[State] = []
+    left: list[int] = []
+    for i, x in enumerate(ctx.stage.members):
+        s = (ctx.verts[i], x.x_um, x.y_um)
+        a = doing(ctx, i)
+        s, w = (s, 0) if a is None else _finish(tg, s, a)
+        starts_st.append(s)
+        left.append(w)
     reaches = [tg.reach(s) for s in starts_st]
     goals = tuple(g for g in sorted(ctx.unexplored)
                   if any(r.first[g] != UNREACHED for r in reaches))
@@ -120,7 +160,7 @@ def build(ctx: Context, expected: bool = True) -> tuple[Problem, list]:
             states.append(s)
         return k
 
-    starts = tuple(lid(s) for s in starts_st)
+    starts = [lid(s) for s in starts_st]
     known = dict(zip(starts_st, reaches))
     k = 0
     while k < len(states):  # every state some goal is entered at, from every such state
@@ -135,7 +175,12 @@ def build(ctx: Context, expected: bool = True) -> tuple[Problem, list]:
             W.append(tuple(_FAR if r.first[g] == UNREACHED else r.first[g] for g in goals))
             E.append(tuple(lid(r.entry[g]) if r.first[g] != UNREACHED else k for g in goals))
         k += 1
-    return Problem(starts, tuple(W), tuple(E), goals), reaches
+    for i, w in enumerate(left):
+        if w:  # a start of its own: the end state's row, each weight plus the drive left
+            W.append(tuple(_FAR if x >= _FAR else x + w for x in W[starts[i]]))
+            E.append(E[starts[i]])
+            starts[i] = len(W) - 1
+    return Problem(tuple(starts), tuple(W), tuple(E), goals), reaches
 
 
 class _Search:
@@ -814,8 +859,11 @@ def routes_of(ctx: Context, budget: int = BUDGET) -> tuple[Problem, list[list[in
 def plan_route(ctx: Context) -> Choice:
     p, routes, reaches = routes_of(ctx)
     acts: list[Action] = []
-    for r, route in zip(reaches, routes):
-        a = next((r.action[p.goals[g]] for g in route if r.action[p.goals[g]] is not None), None)
+    for i, (r, route) in enumerate(zip(reaches, routes)):
+        a = doing(ctx, i)  # an operator in progress is finished first
+        if a is None:
+            a = next((r.action[p.goals[g]] for g in route if r.action[p.goals[g]] is not None),
+                     None)
         acts.append(WAIT if a is None else a)
     span = max(route_weights(p, routes), default=0)
     return Choice(tuple(acts), span // HOPS, all(a.is_wait for a in acts),
