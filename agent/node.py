@@ -526,11 +526,11 @@ class _Loop:
         self.inbox.wait(0.05)
         self._check_frozen()
         agent.check_stale(time.monotonic())
-        if agent.check_coordinator(time.monotonic()):
-            agent.body.team(False)
         stages: list[bytes] = []
         for kind, sample in self.inbox.drain():
             self._take(kind, sample, stages)
+        if agent.check_coordinator(time.monotonic()):  # after the beats waiting in the inbox
+            agent.body.team(False)
         if stages:
             _newest_stage(agent, stages)
         self._check_frozen()  # also mid-iteration, before acting
