@@ -334,12 +334,20 @@ def must_show(rows, teams) -> list[str]:
                f"{_verdict(all(oks))} ({sum(oks)} of {len(oks)} team sizes). " + "; ".join(parts) + ".")
     for size in SIZES:
         for start in STARTS:
-            above = [(n, m) for n in teams
-                     if (m := _vs(rows, size, start, n, "route", "greedy")[1]) > 1.0]
+            # above by more than BOUND_TOL m: stage inputs carry micrometre positions, so
+            # two planners driving the same plan differ by rounding (up to ~1e-6 m)
+            gap = {n: _median(rows, "time", size=size, start=start, n=n, planner="route")
+                   - _median(rows, "time", size=size, start=start, n=n, planner="greedy")
+                   for n in teams}
+            above = [(n, gap[n]) for n in teams if gap[n] > BOUND_TOL]
+            tied = [n for n in teams if 0 < gap[n] <= BOUND_TOL]
             tag = " (the issue's target)" if (size, start) == ("medium", "together") else ""
             out.append(f"- {size} offices, robots {start}{tag}: `route` median never above "
-                       f"`greedy`'s at any team size: {_verdict(not above)}"
-                       + (" (above at " + ", ".join(f"N={n}: {m:.3f}x" for n, m in above) + ")"
+                       f"`greedy`'s (by more than {BOUND_TOL:g} m) at any team size: "
+                       f"{_verdict(not above)}"
+                       + (" (within rounding at " + ", ".join(f"N={n}: +{gap[n]:.1e} m"
+                                                             for n in tied) + ")" if tied else "")
+                       + (" (above at " + ", ".join(f"N={n}: +{m:.4f} m" for n, m in above) + ")"
                           if above else f" (largest route/greedy of medians "
                           f"{max(_vs(rows, size, start, n, 'route', 'greedy')[1] for n in teams):.3f})") + ".")
     rr = [r for r in rows if r["planner"] == "route"]
