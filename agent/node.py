@@ -53,7 +53,7 @@ class AgentConfig:
     stale_wait: float = 10.0  # wall seconds a stale stage is held still before acting again
     verbose: bool = True
     keys: Keyring = field(default_factory=Keyring.none)  # shared.wire.auth
-    body: str = "worldsim"  # or "ros2" (agent.body; `ros` is its agent.ros2body.RosBodyConfig)
+    body: str = "worldsim"  # or "ros2" (agent.body; `ros` is its shared.wire.ros2.RosBodyConfig)
     ros: object = None
 
 

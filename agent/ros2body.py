@@ -20,54 +20,15 @@ A killed agent sends nothing: only the robot's own cmd_vel timeout stops it then
 
 from __future__ import annotations
 
-import json
 import math
-from dataclasses import dataclass, fields, replace
 
 from shared.wire import ros2
 from shared.wire.messages import Ack, Clock, DecodeError, Scan, decode, encode
 from shared.wire.transport import ZenohArgs, open_session
 
-__all__ = ["RosBodyConfig", "Ros2Body", "fold_rays", "to_world", "clamp"]
+__all__ = ["Ros2Body", "fold_rays", "clamp"]
 
 N_RANGERS = 8
-
-
-@dataclass(frozen=True, slots=True)
-class RosBodyConfig:
-    """The ROS side of one robot; `load(path)` reads a JSON file of these fields."""
-
-    namespace: str = "/"
-    domain: int = 0
-    connect: tuple[str, ...] = ("tcp/127.0.0.1:7447",)  # the robot's rmw_zenohd
-    node: str = "nashteam_agent"
-    scan_topic: str = "scan"
-    pose_topic: str = "odom"
-    pose_type: str = "odometry"  # or "pose": geometry_msgs/PoseWithCovarianceStamped
-    cmd_topic: str = "cmd_vel"
-    map_to_world: tuple[float, float, float] = (0.0, 0.0, 0.0)  # dx, dy (m), dtheta (rad)
-    max_linear: float = 0.5  # |v| limit, m/s
-    max_angular: float = 2.0  # |omega| limit, rad/s
-    range_cap: float = 4.0  # rangers read at most this (the controller's sensor reach)
-    range_offset: float = 0.0  # subtracted from every ray (scanner centre -> robot rim)
-    ray_window: float = 0.0  # rad either side of a ranger's bearing; 0: the nearest ray
-    humble: bool = False  # no type hashes in keys and tokens
-    sim_clock: bool = False  # paced by worldsim --ros2's Clock (lockstep runs)
-
-    @classmethod
-    def load(cls, path: str | None, **over) -> "RosBodyConfig":
-        d = json.loads(open(path, encoding="utf-8").read()) if path else {}
-        names = {f.name for f in fields(cls)}
-        bad = set(d) - names
-        if bad:
-            raise ValueError(f"{path}: unknown fields {sorted(bad)}")
-        for k in ("connect", "map_to_world"):
-            if k in d:
-                d[k] = tuple(d[k])
-        cfg = replace(cls(**d), **{k: v for k, v in over.items() if v is not None})
-        if cfg.pose_type not in ("odometry", "pose") or len(cfg.map_to_world) != 3:
-            raise ValueError("pose_type is odometry or pose; map_to_world is [dx, dy, dtheta]")
-        return cfg
 
 
 def fold_rays(ranges, angle_min: float, increment: float, range_min: float,
@@ -98,16 +59,6 @@ def fold_rays(ranges, angle_min: float, increment: float, range_min: float,
                         best = min(best, max(0.0, r - offset))
         out.append(min(best, cap))
     return tuple(out)
-
-
-def to_world(x: float, y: float, theta: float, tf: tuple[float, float, float]):
-    """A map-frame pose in the world's frame: rotate by dtheta, then shift by (dx, dy)."""
-    dx, dy, dth = tf
-    if dth == 0.0:
-        return x + dx, y + dy, theta
-    c, s = math.cos(dth), math.sin(dth)
-    th = math.atan2(math.sin(theta + dth), math.cos(theta + dth))
-    return c * x - s * y + dx, s * x + c * y + dy, th
 
 
 def clamp(vel: float, omega: float, max_linear: float, max_angular: float):
@@ -176,7 +127,7 @@ class Ros2Body:
             elif kind == "ros-pose":
                 msg, _, _ = self.node.take(sample, self.pose_type)
                 x, y, th, st = ros2.planar_pose(msg)
-                self.pose = (st, *to_world(x, y, th, self.rc.map_to_world))
+                self.pose = (st, *ros2.to_world(x, y, th, self.rc.map_to_world))
             else:
                 msg, _, _ = self.node.take(sample, ros2.LASER_SCAN)
                 rc = self.rc

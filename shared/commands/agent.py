@@ -25,7 +25,7 @@ def configure(p: argparse.ArgumentParser) -> None:
                      help="the robot's rmw_zenohd (default tcp/127.0.0.1:7447)")
     ros.add_argument("--ros-config", default=None, metavar="FILE",
                      help="JSON: topics, pose type, map_to_world, velocity limits "
-                          "(agent.ros2body.RosBodyConfig)")
+                          "(shared.wire.ros2.RosBodyConfig)")
     ros.add_argument("--sim-clock", action="store_true",
                      help="paced by worldsim --ros2's clock (lockstep runs)")
     add_zenoh_args(p)
@@ -66,7 +66,7 @@ def run(args: argparse.Namespace) -> int:
 
 def _ros_config(args: argparse.Namespace):
     """The ROS 2 body's config: --ros-config's file, the flags on top (UsageError)."""
-    from agent.ros2body import RosBodyConfig
+    from shared.wire.ros2 import RosBodyConfig
     from shared.errors import UsageError
 
     try:

@@ -12,13 +12,20 @@ Follows rmw_zenoh's docs/design.md (Jazzy and later):
 Humble's rmw_zenoh has no type hashes: keys and tokens carry `TypeHashNotSupported`
 (`humble=True`). Message definitions and RIHS01 hashes come from rosbags (the Jazzy
 store). Payloads that do not parse raise DecodeError: callers drop and count them.
+
+A robot's ROS side (`RosBodyConfig`: namespace, domain, its router, topics, the map
+frame's place in the world's) is here too: the agent's ROS body drives the robot with
+it, the pose bridge (worldsim.posebridge) reads the robot's poses with it.
 """
 
 from __future__ import annotations
 
+import json
+import math
 import os
 import struct
 import time
+from dataclasses import dataclass, fields, replace
 from functools import lru_cache
 
 from shared.wire.messages import DecodeError
@@ -27,7 +34,8 @@ __all__ = ["LASER_SCAN", "ODOMETRY", "POSE_COV", "TWIST", "CLOCK", "TYPES", "typ
            "dds_name", "type_hash", "fq_name", "mangle", "data_key", "qos_string", "node_token",
            "entity_token", "pack_attachment", "parse_attachment", "encode", "decode",
            "parse_token", "sim_key", "Node", "NO_HASH", "ADMIN", "stamp", "stamp_ns", "laser_scan",
-           "odometry", "pose_cov", "twist", "clock", "planar_pose", "warm"]
+           "odometry", "pose_cov", "twist", "clock", "planar_pose", "warm", "RosBodyConfig",
+           "to_world"]
 
 LASER_SCAN = "sensor_msgs/msg/LaserScan"
 ODOMETRY = "nav_msgs/msg/Odometry"
@@ -274,8 +282,6 @@ def laser_scan(t: float, frame: str, ranges, range_max: float, angle_min: float 
 
 
 def _pose(x: float, y: float, theta: float):
-    import math
-
     T = typestore().types
     return T["geometry_msgs/msg/Pose"](
         position=T["geometry_msgs/msg/Point"](x=x, y=y, z=0.0),
@@ -321,8 +327,6 @@ def clock(t: float):
 
 def planar_pose(msg) -> tuple[float, float, float, int]:
     """(x, y, yaw, stamp ns) of an Odometry or a PoseWithCovarianceStamped."""
-    import math
-
     p = msg.pose.pose
     q = p.orientation
     yaw = math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
@@ -337,3 +341,86 @@ def warm() -> None:
                    (pose_cov(0.0, "", 0.0, 0.0, 0.0), POSE_COV), (twist(0.0, 0.0), TWIST),
                    (clock(0.0), CLOCK)):
         decode(encode(msg, t), t)
+
+
+# ---- a robot's ROS side --------------------------------------------------------------
+
+@dataclass(frozen=True, slots=True)
+class RosBodyConfig:
+    """The ROS side of one robot; `load(path)` reads a JSON file of these fields."""
+
+    namespace: str = "/"
+    domain: int = 0
+    connect: tuple[str, ...] = ("tcp/127.0.0.1:7447",)  # the robot's rmw_zenohd
+    node: str = "nashteam_agent"
+    scan_topic: str = "scan"
+    pose_topic: str = "odom"
+    pose_type: str = "odometry"  # or "pose": geometry_msgs/PoseWithCovarianceStamped
+    cmd_topic: str = "cmd_vel"
+    map_to_world: tuple[float, float, float] = (0.0, 0.0, 0.0)  # dx, dy (m), dtheta (rad)
+    max_linear: float = 0.5  # |v| limit, m/s
+    max_angular: float = 2.0  # |omega| limit, rad/s
+    range_cap: float = 4.0  # rangers read at most this (the controller's sensor reach)
+    range_offset: float = 0.0  # subtracted from every ray (scanner centre -> robot rim)
+    ray_window: float = 0.0  # rad either side of a ranger's bearing; 0: the nearest ray
+    humble: bool = False  # no type hashes in keys and tokens
+    sim_clock: bool = False  # paced by worldsim --ros2's Clock (lockstep runs)
+
+    @classmethod
+    def load(cls, path: str | None, **over) -> "RosBodyConfig":
+        d = json.loads(open(path, encoding="utf-8").read()) if path else {}
+        return cls.parse(d, path or "", **over)
+
+    @classmethod
+    def parse(cls, d, where: str = "", **over) -> "RosBodyConfig":
+        """The config of a JSON object of these fields with `over` laid on top (None: not
+        given); ValueError naming `where`, the field and what to write instead."""
+        at = f"{where}: " if where else ""
+        if not isinstance(d, dict):
+            raise ValueError(f'{at}write a JSON object of ROS settings, e.g. '
+                             f'{{"namespace": "/robot1", "connect": ["tcp/192.168.1.11:7447"]}}')
+        default = cls()
+        for k, v in d.items():
+            if not hasattr(default, k):
+                raise ValueError(f"{at}unknown field {k!r}; the fields are "
+                                 + ", ".join(f.name for f in fields(cls)))
+            _check_field(at, k, v, getattr(default, k))
+        cfg = replace(default, **{k: tuple(v) if isinstance(v, list) else v for k, v in d.items()})
+        cfg = replace(cfg, **{k: v for k, v in over.items() if v is not None})
+        if cfg.pose_type not in ("odometry", "pose"):
+            raise ValueError(f'{at}pose_type {cfg.pose_type!r}: give "odometry" (nav_msgs/'
+                             f'Odometry) or "pose" (geometry_msgs/PoseWithCovarianceStamped)')
+        return cfg
+
+
+def _check_field(at: str, name: str, v, default) -> None:
+    """A JSON value of the type of the field's default (ValueError: what to write)."""
+    def number(x) -> bool:
+        return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
+
+    if name == "connect":
+        ok, want = isinstance(v, list) and bool(v) and all(isinstance(e, str) for e in v), \
+            'a list of endpoints, e.g. ["tcp/192.168.1.11:7447"]'
+    elif name == "map_to_world":
+        ok, want = isinstance(v, list) and len(v) == 3 and all(map(number, v)), \
+            "[dx, dy, dtheta] (m, m, rad), e.g. [1.5, -0.5, 0.0]"
+    elif isinstance(default, bool):
+        ok, want = isinstance(v, bool), "true or false"
+    elif isinstance(default, int):
+        ok, want = isinstance(v, int) and not isinstance(v, bool) and v >= 0, "an integer >= 0"
+    elif isinstance(default, float):
+        ok, want = number(v), "a number"
+    else:
+        ok, want = isinstance(v, str) and bool(v), "a non-empty string"
+    if not ok:
+        raise ValueError(f"{at}{name} {json.dumps(v)}: give {want}")
+
+
+def to_world(x: float, y: float, theta: float, tf: tuple[float, float, float]):
+    """A map-frame pose in the world's frame: rotate by dtheta, then shift by (dx, dy)."""
+    dx, dy, dth = tf
+    if dth == 0.0:
+        return x + dx, y + dy, theta
+    c, s = math.cos(dth), math.sin(dth)
+    th = math.atan2(math.sin(theta + dth), math.cos(theta + dth))
+    return c * x - s * y + dx, s * x + c * y + dy, th

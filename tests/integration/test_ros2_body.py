@@ -14,11 +14,12 @@ import pytest
 
 pytest.importorskip("rosbags")
 
-from agent.ros2body import RosBodyConfig, Ros2Body, clamp, fold_rays, to_world  # noqa: E402
+from agent.ros2body import Ros2Body, clamp, fold_rays  # noqa: E402
 from agent.node import AgentConfig  # noqa: E402
 from shared.core.model import Model  # noqa: E402
 from shared.core.worldfile import load_world  # noqa: E402
 from shared.wire import ros2  # noqa: E402
+from shared.wire.ros2 import RosBodyConfig, to_world  # noqa: E402
 from shared.wire.messages import DropCounter  # noqa: E402
 from shared.wire.supervise import free_ports  # noqa: E402
 from shared.wire.transport import Inbox, ZenohArgs, open_session  # noqa: E402

@@ -89,3 +89,22 @@ def test_clock_and_ack_messages_validate():
         decode(encode(Ack("1", 2, 5, 9)), Ack)  # sent for another robot
     with pytest.raises(DecodeError):
         decode(encode(Ack("2", 2, 5, -1)), Ack)
+
+
+@pytest.mark.parametrize("field, value, says", [
+    ("domain", "0", "domain \"0\": give an integer >= 0"),
+    ("connect", "tcp/1.2.3.4:7447", "connect \"tcp/1.2.3.4:7447\": give a list of endpoints"),
+    ("map_to_world", [1, 2], "map_to_world [1, 2]: give [dx, dy, dtheta]"),
+    ("humble", 1, "humble 1: give true or false"),
+    ("max_linear", None, "max_linear null: give a number"),
+    ("pose_type", "amcl", "pose_type 'amcl': give \"odometry\""),
+    ("pose_topik", "odom", "unknown field 'pose_topik'; the fields are namespace, domain"),
+])
+def test_a_robots_ros_settings_name_the_bad_field_and_the_fix(field, value, says):
+    with pytest.raises(ValueError) as e:
+        ros2.RosBodyConfig.parse({field: value}, "bridge.json: robot \"1\"")
+    assert str(e.value).startswith(f"bridge.json: robot \"1\": {says}")
+    ok = ros2.RosBodyConfig.parse({"connect": ["tcp/10.0.0.2:7447"], "map_to_world": [1, 2, 0]},
+                                  namespace="/robot2")
+    assert (ok.connect, ok.map_to_world, ok.namespace) == (("tcp/10.0.0.2:7447",), (1, 2, 0),
+                                                           "/robot2")
