@@ -7,7 +7,9 @@ the 8 rangers) and the pose (nav_msgs/Odometry or PoseWithCovarianceStamped, car
 from the map frame into the world's by `map_to_world`), and publishes cmd_vel Twists,
 clamped to the configured limits.
 
-Real robots run on wall time: every LaserScan (once a pose is known) is one tick.
+Real robots run on wall time: every LaserScan (once a pose is known) is a scan, its tick
+that of its stamp on the team's clock (`next_tick`: shared.wire.ros2.stamp_tick, which
+the pose bridge numbers the robot's poses by), strictly increasing.
 Against worldsim --ros2 (`sim_clock`) a scan is the LaserScan and pose stamped t, its
 tick t times the Clock's rate, its stage the Clock's; the Twist answering it carries t
 as its attachment timestamp, after an Ack when the agent acts under a newer stage, so
@@ -26,7 +28,7 @@ from shared.wire import ros2
 from shared.wire.messages import Ack, Clock, DecodeError, Scan, decode, encode
 from shared.wire.transport import ZenohArgs, open_session
 
-__all__ = ["Ros2Body", "fold_rays", "clamp"]
+__all__ = ["Ros2Body", "fold_rays", "clamp", "next_tick"]
 
 N_RANGERS = 8
 
@@ -61,6 +63,18 @@ def fold_rays(ranges, angle_min: float, increment: float, range_min: float,
     return tuple(out)
 
 
+def next_tick(prev: int, stamp_ns: int) -> int | None:
+    """The tick of a wall-time LaserScan stamped `stamp_ns`, the scan before it being of
+    tick `prev`: its stamp's tick; prev + 1 for a second scan in one tick (ticks strictly
+    increase); None for a third (no scan: a scanner faster than TICK_HZ is answered at
+    TICK_HZ, so an event's tick stays within one of the poses' clock). A stamp more than
+    a tick back is a clock that went back (a restarted simulator): its own tick."""
+    t = ros2.stamp_tick(stamp_ns)
+    if t == prev:
+        return prev + 1
+    return None if t == prev - 1 else t
+
+
 def clamp(vel: float, omega: float, max_linear: float, max_angular: float):
     """The command within the limits (a NaN is a stop)."""
     if not (math.isfinite(vel) and math.isfinite(omega)):
@@ -90,7 +104,7 @@ class Ros2Body:
         self.clock: Clock | None = None
         self.emitted = -1  # the stamp of the last sim-clock scan
         self.vertex: int | None = None
-        self.ticks = 0
+        self.tick = -1  # the tick of the last wall-time scan
         self.last_tick = 0  # the tick of the last command
         self.team_alive = True
 
@@ -150,12 +164,13 @@ class Ros2Body:
         self.clock = c
 
     def _scan_now(self) -> Scan | None:
-        """Wall-time pacing: each LaserScan is the next tick, with the newest pose."""
-        if self.pose is None:
-            return None
-        self.ticks += 1
+        """Wall-time pacing: a LaserScan is the scan of its stamp's tick, with the newest pose."""
         st = self.scan_msg[0]
-        return self._scan(self.ticks, st / 1e9, self.scan_msg[1], self.pose[1:])
+        tick = next_tick(self.tick, st)
+        if self.pose is None or tick is None:
+            return None
+        self.tick = tick
+        return self._scan(tick, st / 1e9, self.scan_msg[1], self.pose[1:])
 
     def _scan_sim(self) -> Scan | None:
         """Sim-clock pacing: the LaserScan and pose of one stamp, once both are in, under

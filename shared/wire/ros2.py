@@ -13,6 +13,12 @@ Humble's rmw_zenoh has no type hashes: keys and tokens carry `TypeHashNotSupport
 (`humble=True`). Message definitions and RIHS01 hashes come from rosbags (the Jazzy
 store). Payloads that do not parse raise DecodeError: callers drop and count them.
 
+Ticks on real robots: a ROS stamp s (ns) is team tick floor(s * TICK_HZ / 1e9)
+(`stamp_tick`), for the agents' LaserScans and the pose bridge's poses alike, so an
+agent's event and the poses the coordinator checks it against count time the same way.
+A robot's scans and poses share its clock; across robots the clocks are taken to agree
+(NTP) to well within a tick.
+
 A robot's ROS side (`RosBodyConfig`: namespace, domain, its router, topics, the map
 frame's place in the world's) is here too: the agent's ROS body drives the robot with
 it, the pose bridge (worldsim.posebridge) reads the robot's poses with it.
@@ -35,7 +41,7 @@ __all__ = ["LASER_SCAN", "ODOMETRY", "POSE_COV", "TWIST", "CLOCK", "TYPES", "typ
            "entity_token", "pack_attachment", "parse_attachment", "encode", "decode",
            "parse_token", "sim_key", "Node", "NO_HASH", "ADMIN", "stamp", "stamp_ns", "laser_scan",
            "odometry", "pose_cov", "twist", "clock", "planar_pose", "warm", "RosBodyConfig",
-           "to_world"]
+           "to_world", "TICK_HZ", "stamp_tick"]
 
 LASER_SCAN = "sensor_msgs/msg/LaserScan"
 ODOMETRY = "nav_msgs/msg/Odometry"
@@ -47,6 +53,7 @@ ADMIN = "@ros2_lv"
 NO_HASH = "TypeHashNotSupported"  # Humble
 _ATT = struct.Struct("<qqB16s")  # 33 bytes
 _MAX_PAYLOAD = 1 << 20
+TICK_HZ = 20  # the team's tick clock on real robots: worldsim's control rate
 
 
 @lru_cache(maxsize=1)
@@ -263,6 +270,11 @@ def stamp(t: float):
 
 def stamp_ns(st) -> int:
     return st.sec * 10**9 + st.nanosec
+
+
+def stamp_tick(ns: int) -> int:
+    """The team tick of a stamp in ns: floor(ns * TICK_HZ / 1e9), in whole numbers."""
+    return ns * TICK_HZ // 10**9
 
 
 def _header(t: float, frame: str):
