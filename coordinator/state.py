@@ -17,7 +17,8 @@ logs and broadcasts in order. The rules are those of docs/protocol.md:
   has a pose) or a stage member leaves;
 - evidence, not claims: visited grows by every goal sector a member's *pose* (worldsim's
   localisation) has been in, never by what an event says; an event whose vertex is not
-  the one the poses show for its robot at its tick is dropped and counted
+  the one the poses show for its robot at its tick (the newest pose of that tick or at
+  most POSE_MAX_AGE ticks before it) is dropped and counted
   (`event_vertex_mismatch`, `event_no_evidence`), and the stage it triggers places its
   robot at that pose, not at the position the event claims;
 - a `failed` event naming door D sets o_D := o_D / 4, and below 0.01 to 0, when the pose
@@ -53,7 +54,7 @@ from shared.core.world import Point, World
 __all__ = [
     "NewStage", "RunEnd", "Report", "Output", "RobotView", "CoordinatorState",
     "COMPLETE", "UNREACHABLE", "BELIEF_FLOOR", "BELIEF_FACTOR", "SENDER", "MAX_TRIES",
-    "DOOR_EVIDENCE_M", "POSE_HISTORY",
+    "DOOR_EVIDENCE_M", "POSE_HISTORY", "POSE_MAX_AGE",
 ]
 
 COMPLETE, UNREACHABLE = "complete", "unreachable"
@@ -65,6 +66,7 @@ MAX_TRIES = 2 * TRIES  # failures of one edge over the whole run after which it 
 # judges a door within 1.3 m of it; the rest is margin for the robot's own size)
 DOOR_EVIDENCE_M = 2.0
 POSE_HISTORY = 256  # poses kept per robot to check an event against the pose of its tick
+POSE_MAX_AGE = 10  # ticks (0.5 s at 20 Hz): the oldest pose that speaks for an event's tick
 SEEN_MAX = 4096  # remembered events (duplicate detection); older stages' are forgotten first
 IGNORED_MAX = 256  # distinct outsiders' ids counted by name; the rest under "(others)"
 ROUTES_WAIT_S = 1.0  # `route`: an event's stage waits this long at most for members' routes
@@ -530,12 +532,15 @@ class CoordinatorState:
             del self.failures[(a, b)]
 
     def _pose_at(self, robot: int, tick: int) -> Pose | None:
-        """worldsim's pose of `robot` at `tick` (the newest for tick -1), from the history;
-        None when it has none for that tick."""
+        """worldsim's pose of `robot` at `tick` (the newest for tick -1), from the history:
+        the newest of that tick or before it, at most POSE_MAX_AGE ticks older (a real
+        robot's pose source need not stamp every tick; in simulation every tick has its
+        own). None when there is none: a pose of a later tick is never evidence."""
         hist = self._history[robot]
         if tick < 0:
             return hist[-1] if hist else None
-        return next((p for p in reversed(hist) if p.tick == tick), None)
+        p = next((p for p in reversed(hist) if p.tick <= tick), None)
+        return p if p is not None and tick - p.tick <= POSE_MAX_AGE else None
 
     def _evident(self, ev: Event) -> bool:
         """The poses back the event: its robot was in the vertex it claims at its tick.

@@ -7,7 +7,8 @@ import json
 import pytest
 
 from shared.wire.stagelog import StageLog, replay
-from coordinator.state import COMPLETE, UNREACHABLE, CoordinatorState, NewStage, Report, RunEnd
+from coordinator.state import (COMPLETE, POSE_MAX_AGE, UNREACHABLE, CoordinatorState, NewStage,
+                               Report, RunEnd)
 from shared.wire.messages import Event, Pose, Status
 from shared.core.quant import qpos
 from shared.core.stage import StageInput, solution_digest
@@ -429,8 +430,33 @@ def test_an_event_for_a_tick_without_a_pose_is_dropped(world):
     s = started(world)
     s.on_pose(pose(1, tick=500), 0.5, 1)
     s.on_pose(pose(2, tick=500), 0.5, 2)
-    assert s.on_event(_ev(1, 1, "done", "s1", 7), 1.0, 1) == []  # tick 7 never seen
+    # robot 1 was posed at ticks 1 and 500: none at this tick or up to POSE_MAX_AGE before it
+    assert s.on_event(_ev(1, 1, "done", "s1", 2 + POSE_MAX_AGE), 1.0, 1) == []
     assert s.drops["event_no_evidence"] == 1 and s.current.input.stage == 1
+
+
+def test_an_event_takes_the_newest_pose_of_its_tick_or_at_most_pose_max_age_before(world):
+    """A real robot's pose source stamps its own ticks: the newest pose at or before the
+    event's tick speaks for it, if it is at most POSE_MAX_AGE ticks older; in simulation
+    every tick has a pose, and that one is taken; a later pose is never evidence."""
+    s = started(world)  # robot 1 in s1 at tick 1
+    s.on_pose(pose(1, vertex="d12", x=3.9, y=2.0, tick=40), 0.2, 1)
+    s.on_pose(pose(1, vertex="s2", x=4.6, y=2.0, tick=47), 0.3, 1)
+    s.on_pose(pose(1, vertex="d12", x=3.9, y=2.0, tick=60), 0.4, 1)
+    assert s._pose_at(1, 47).vertex == "s2"  # its own tick
+    assert s._pose_at(1, 46).vertex == "d12" and s._pose_at(1, 46).tick == 40  # 6 before
+    assert s._pose_at(1, 40 + POSE_MAX_AGE).tick == 47
+    assert s._pose_at(1, 47 + POSE_MAX_AGE).tick == 47  # the oldest that still speaks
+    assert s._pose_at(1, 48 + POSE_MAX_AGE) is None  # tick 60's pose is later: not evidence
+    assert s._pose_at(1, 2 + POSE_MAX_AGE) is None  # only tick 1's before it: too old
+    assert s._pose_at(1, 0) is None and s._pose_at(1, -1).tick == 60
+    for t in range(61, 80):  # simulation: a pose every tick, the exact one is taken
+        s.on_pose(pose(1, tick=t, vertex="s1" if t % 2 else "d12", x=3.0, y=2.0), 0.5, 1)
+    assert all(s._pose_at(1, t).tick == t for t in range(61, 80))
+    s.on_pose(pose(2, tick=80), 0.6, 2)
+    s.on_pose(pose(1, tick=80, x=3.0, y=2.0), 0.6, 1)
+    (ns,) = stages(s.on_event(_ev(1, 1, "done", "s2", 47 + POSE_MAX_AGE), 1.0, 1))
+    assert ns.input.members[0].vertex == "s2" and ns.input.members[0].x_um == qpos(4.6)
 
 
 def test_a_door_reported_closed_from_afar_is_no_evidence_for_that_door(world):
