@@ -21,6 +21,8 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "solve": ("shared.commands.solve", "solve one stage input file and print its digests"),
     "world": ("shared.commands.world", "validate and list world files"),
     "worldsim": ("shared.commands.worldsim", "run the physics, sensing and localisation process"),
+    "posebridge": ("shared.commands.posebridge",
+                   "run the team's worldsim role for real ROS 2 robots: their poses, localised"),
     "agent": ("shared.commands.agent", "run one robot: behaviour controller and planner replica"),
     "coordinator": ("shared.commands.coordinator", "run the thin coordinator"),
     "run": ("shared.commands.run", "run a whole team: worldsim, coordinator and one agent per robot"),
