@@ -72,7 +72,8 @@ def load_robots(path: str, world: World, n: int | None = None):
     ids = [r.id for r in world.robots]
     if not isinstance(d, dict):
         raise ValueError(f'{path}: write a JSON object of robot id -> ROS settings, e.g. '
-                         f'{{"1": {{"namespace": "/robot1", "connect": ["tcp/192.168.1.11:7447"]}}}}')
+                         f'{{"1": {{"namespace": "/robot1", '
+                         f'"connect": ["tcp/192.168.1.11:7447"]}}}}')
     for k in d:
         if k not in {str(r) for r in ids}:
             raise ValueError(f'{path}: robot "{k}": world {world.name!r} has robots '
