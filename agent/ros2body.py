@@ -7,7 +7,9 @@ the 8 rangers) and the pose (nav_msgs/Odometry or PoseWithCovarianceStamped, car
 from the map frame into the world's by `map_to_world`), and publishes cmd_vel Twists,
 clamped to the configured limits.
 
-Real robots run on wall time: every LaserScan (once a pose is known) is one tick.
+Real robots run on wall time: every LaserScan (once a pose is known) is a scan, its tick
+that of its stamp on the team's clock (`next_tick`: shared.wire.ros2.stamp_tick, which
+the pose bridge numbers the robot's poses by), strictly increasing.
 Against worldsim --ros2 (`sim_clock`) a scan is the LaserScan and pose stamped t, its
 tick t times the Clock's rate, its stage the Clock's; the Twist answering it carries t
 as its attachment timestamp, after an Ack when the agent acts under a newer stage, so
@@ -20,54 +22,15 @@ A killed agent sends nothing: only the robot's own cmd_vel timeout stops it then
 
 from __future__ import annotations
 
-import json
 import math
-from dataclasses import dataclass, fields, replace
 
 from shared.wire import ros2
 from shared.wire.messages import Ack, Clock, DecodeError, Scan, decode, encode
 from shared.wire.transport import ZenohArgs, open_session
 
-__all__ = ["RosBodyConfig", "Ros2Body", "fold_rays", "to_world", "clamp"]
+__all__ = ["Ros2Body", "fold_rays", "clamp", "next_tick"]
 
 N_RANGERS = 8
-
-
-@dataclass(frozen=True, slots=True)
-class RosBodyConfig:
-    """The ROS side of one robot; `load(path)` reads a JSON file of these fields."""
-
-    namespace: str = "/"
-    domain: int = 0
-    connect: tuple[str, ...] = ("tcp/127.0.0.1:7447",)  # the robot's rmw_zenohd
-    node: str = "nashteam_agent"
-    scan_topic: str = "scan"
-    pose_topic: str = "odom"
-    pose_type: str = "odometry"  # or "pose": geometry_msgs/PoseWithCovarianceStamped
-    cmd_topic: str = "cmd_vel"
-    map_to_world: tuple[float, float, float] = (0.0, 0.0, 0.0)  # dx, dy (m), dtheta (rad)
-    max_linear: float = 0.5  # |v| limit, m/s
-    max_angular: float = 2.0  # |omega| limit, rad/s
-    range_cap: float = 4.0  # rangers read at most this (the controller's sensor reach)
-    range_offset: float = 0.0  # subtracted from every ray (scanner centre -> robot rim)
-    ray_window: float = 0.0  # rad either side of a ranger's bearing; 0: the nearest ray
-    humble: bool = False  # no type hashes in keys and tokens
-    sim_clock: bool = False  # paced by worldsim --ros2's Clock (lockstep runs)
-
-    @classmethod
-    def load(cls, path: str | None, **over) -> "RosBodyConfig":
-        d = json.loads(open(path, encoding="utf-8").read()) if path else {}
-        names = {f.name for f in fields(cls)}
-        bad = set(d) - names
-        if bad:
-            raise ValueError(f"{path}: unknown fields {sorted(bad)}")
-        for k in ("connect", "map_to_world"):
-            if k in d:
-                d[k] = tuple(d[k])
-        cfg = replace(cls(**d), **{k: v for k, v in over.items() if v is not None})
-        if cfg.pose_type not in ("odometry", "pose") or len(cfg.map_to_world) != 3:
-            raise ValueError("pose_type is odometry or pose; map_to_world is [dx, dy, dtheta]")
-        return cfg
 
 
 def fold_rays(ranges, angle_min: float, increment: float, range_min: float,
@@ -100,14 +63,16 @@ def fold_rays(ranges, angle_min: float, increment: float, range_min: float,
     return tuple(out)
 
 
-def to_world(x: float, y: float, theta: float, tf: tuple[float, float, float]):
-    """A map-frame pose in the world's frame: rotate by dtheta, then shift by (dx, dy)."""
-    dx, dy, dth = tf
-    if dth == 0.0:
-        return x + dx, y + dy, theta
-    c, s = math.cos(dth), math.sin(dth)
-    th = math.atan2(math.sin(theta + dth), math.cos(theta + dth))
-    return c * x - s * y + dx, s * x + c * y + dy, th
+def next_tick(prev: int, stamp_ns: int) -> int | None:
+    """The tick of a wall-time LaserScan stamped `stamp_ns`, the scan before it being of
+    tick `prev`: its stamp's tick; prev + 1 for a second scan in one tick (ticks strictly
+    increase); None for a third (no scan: a scanner faster than TICK_HZ is answered at
+    TICK_HZ, so an event's tick stays within one of the poses' clock). A stamp more than
+    a tick back is a clock that went back (a restarted simulator): its own tick."""
+    t = ros2.stamp_tick(stamp_ns)
+    if t == prev:
+        return prev + 1
+    return None if t == prev - 1 else t
 
 
 def clamp(vel: float, omega: float, max_linear: float, max_angular: float):
@@ -139,7 +104,7 @@ class Ros2Body:
         self.clock: Clock | None = None
         self.emitted = -1  # the stamp of the last sim-clock scan
         self.vertex: int | None = None
-        self.ticks = 0
+        self.tick = -1  # the tick of the last wall-time scan
         self.last_tick = 0  # the tick of the last command
         self.team_alive = True
 
@@ -176,7 +141,7 @@ class Ros2Body:
             elif kind == "ros-pose":
                 msg, _, _ = self.node.take(sample, self.pose_type)
                 x, y, th, st = ros2.planar_pose(msg)
-                self.pose = (st, *to_world(x, y, th, self.rc.map_to_world))
+                self.pose = (st, *ros2.to_world(x, y, th, self.rc.map_to_world))
             else:
                 msg, _, _ = self.node.take(sample, ros2.LASER_SCAN)
                 rc = self.rc
@@ -199,12 +164,13 @@ class Ros2Body:
         self.clock = c
 
     def _scan_now(self) -> Scan | None:
-        """Wall-time pacing: each LaserScan is the next tick, with the newest pose."""
-        if self.pose is None:
-            return None
-        self.ticks += 1
+        """Wall-time pacing: a LaserScan is the scan of its stamp's tick, with the newest pose."""
         st = self.scan_msg[0]
-        return self._scan(self.ticks, st / 1e9, self.scan_msg[1], self.pose[1:])
+        tick = next_tick(self.tick, st)
+        if self.pose is None or tick is None:
+            return None
+        self.tick = tick
+        return self._scan(tick, st / 1e9, self.scan_msg[1], self.pose[1:])
 
     def _scan_sim(self) -> Scan | None:
         """Sim-clock pacing: the LaserScan and pose of one stamp, once both are in, under
