@@ -197,15 +197,27 @@ def _record(stack: ExitStack, obs, cfg: TeamRun) -> None:
 
 
 def _supervise(sup: Supervisor, co, cfg: TeamRun, deadline: float) -> None:
-    """Wait for the coordinator to end the run; report a child that died before that."""
+    """Wait for the coordinator to end the run. An agent that dies before that is a fault
+    the team absorbs (a robot lost: the coordinator restages without it, docs/faults.md):
+    said once, and the run goes on. worldsim dying ends it (no world, no end)."""
     ended = lambda: any(x.startswith("END") for x in co.lines)  # noqa: E731
+    lost: set[str] = set()
     while co.alive() and time.monotonic() < deadline:
         # agents leave on their own once the run has ended; before that, any exit is news
-        dead = [c.name for c in sup.children if c is not co and not c.alive()
+        dead = [c for c in sup.children if c is not co and not c.alive()
                 and (c.proc.returncode != 0 or not ended())]
-        if dead:
-            print(f"error: {', '.join(dead)} exited unexpectedly; see {cfg.run_dir / 'logs'}",
+        for c in dead:
+            if c.name.startswith("agent-") and c.name not in lost:
+                lost.add(c.name)
+                print(f"warning: {c.name} exited ({c.proc.returncode}) before the end; the team "
+                      f"carries on without it; see {cfg.run_dir / 'logs'}", file=sys.stderr)
+        if any(not c.name.startswith("agent-") for c in dead):
+            gone = ", ".join(c.name for c in dead if not c.name.startswith("agent-"))
+            print(f"error: {gone} exited unexpectedly; see {cfg.run_dir / 'logs'}",
                   file=sys.stderr)
+            return
+        if lost and len(lost) == len(cfg.robots):
+            print("error: every agent exited before the end", file=sys.stderr)
             return
         time.sleep(0.05)
     if co.alive():

@@ -27,11 +27,11 @@ def _alive(pid: int) -> bool:
 
 
 class _Run:
-    """`nashteam run tiny` in its own session, its stdout read line by line."""
+    """`nashteam run tiny` (or `world`) in its own session, its stdout read line by line."""
 
-    def __init__(self, tmp: Path, *extra: str, cwd: Path | None = None):
+    def __init__(self, tmp: Path, *extra: str, cwd: Path | None = None, world: str = "tiny"):
         self.proc = subprocess.Popen(
-            python_cmd("run", "tiny", "--run-dir", str(tmp / "run"), "--no-report",
+            python_cmd("run", world, "--run-dir", str(tmp / "run"), "--no-report",
                        "--timeout", "120", *extra),
             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=cwd or tmp,
             start_new_session=True)
@@ -106,3 +106,29 @@ def test_run_works_from_a_folder_that_has_its_own_shared_package(tmp_path):
     assert rc == 0, run.lines[-20:]
     assert "status: complete" in run.lines
     assert not any("Traceback" in ln or "wrong shared" in ln for ln in run.lines)
+
+
+def _agent_pid(launcher: int, rid: int) -> int:
+    for pid in child_pids(launcher):
+        args = Path(f"/proc/{pid}/cmdline").read_bytes().split(b"\0")
+        if b"agent" in args and b"--id" in args and args[args.index(b"--id") + 1] == b"%d" % rid:
+            return pid
+    raise AssertionError(f"no agent {rid} among the launcher's children")
+
+
+def test_an_agent_killed_under_nashteam_run_is_a_fault_the_team_absorbs(tmp_path):
+    """Killing a robot's process is how a user injects a robot's death: the run goes on
+    without it (said once) and ends with the survivors' outcome, not a stopped team."""
+    run = _Run(tmp_path, world="paper-office")
+    try:
+        run.wait_for("STAGE")
+        os.kill(_agent_pid(run.proc.pid, 2), signal.SIGKILL)
+        run.wait_for("status:", 150)
+        rc = run.proc.wait(30)
+        rest = run.proc.stdout.read()
+    finally:
+        run.close()
+    out = "\n".join(run.lines) + rest
+    assert "warning: agent-2 exited (-9) before the end; the team carries on without it" in out
+    assert "status: complete" in run.lines, run.lines[-20:]
+    assert rc == 0 and "exited unexpectedly" not in out
