@@ -128,7 +128,7 @@ class Agent:
         self.ended = False
         self.coordinator_alive = False
         # the coordinator's token and beats; a restarted coordinator's token replaces the old
-        self._coordinator = Presence(beat_lease(cfg.zenoh.lease_ms))
+        self._coordinator = Presence(beat_lease(cfg.zenoh.lease_ms), bound=cfg.keys.enabled)
         self.trapped = False  # nothing left to explore is reachable from this robot
         self.last_tick = 0
         # after a hang or a worldsim restart the held stage is stale: stand still until

@@ -77,7 +77,7 @@ class Coordinator:
         # who reads what (each gets its own tag: shared.wire.auth)
         self._stage_readers = [agent_role(r) for r in robots] + ["observer"]
         self._end_readers = self._stage_readers + ["worldsim"]
-        self._agents = Presence(beat_lease(cfg.zenoh.lease_ms))
+        self._agents = Presence(beat_lease(cfg.zenoh.lease_ms), bound=cfg.keys.enabled)
         self._worldsim = Tokens()
         self.run_info = _Run()
         self._queried: set[int] = set()  # whom the restart recovery asked (_WORLD: worldsim)

@@ -177,8 +177,9 @@ class CoordinatorState:
         self._planner = Planner(world)
         self.failures: dict[tuple[str, str], int] = {}  # edge -> failures since last crossed
         self.tries: Counter[tuple[str, str]] = Counter()  # edge -> failures in the whole run
-        # an event's stage, waiting for poses (and, under `route`, routes until the deadline)
-        self._deferred: tuple[str, Event, float] | None = None
+        # events of the current stage waiting for poses (and, under `route`, for routes
+        # until the deadline), in arrival order; the first one the poses back forms the stage
+        self._deferred: tuple[list[Event], float] | None = None
         self._failed: list[Event] = []  # failed events of the current stage, not learned yet
         self.held = False  # the adapter holds the first stage back (restart recovery)
         self.world_lost = False  # worldsim went away mid-run; restage from its new poses
@@ -314,23 +315,47 @@ class CoordinatorState:
             self.drops["event_future"] += 1
             return []
         self._remember(seen, cid)
-        deadline = self._deferred[2] if self._deferred is not None else now + ROUTES_WAIT_S
-        self._deferred = (ev.event, ev, deadline)
+        if self._deferred is None:
+            self._deferred = ([ev], now + ROUTES_WAIT_S)
+        else:
+            self._deferred[0].append(ev)
         return self._try_deferred(now)
 
     def _try_deferred(self, now: float) -> list[Output]:
-        """Form the deferred event's stage once every member's pose has reached the event's
-        tick and, under `route`, every member has reported its route for the current stage
-        (so a stage that brings nothing new carries them: `_commitments`) or the wait is
-        over. Members publish their status before their first command of a stage, so in
-        lockstep the routes are there before any event of it: the wait is a bound."""
-        reason, ev, deadline = self._deferred
-        if ev.tick >= 0 and not self._poses_reached(ev.tick):
-            return []
+        """Form the stage of the first waiting event the poses back, once every member's
+        pose has reached its tick and, under `route`, every member has reported its route
+        for the current stage (so a stage that brings nothing new carries them:
+        `_commitments`) or the wait is over. Members publish their status before their
+        first command of a stage, so in lockstep the routes are there before any event of
+        it: the wait is a bound. An event the poses do not back is dropped and counted
+        (`_evident`) and the next one waiting is looked at: none is lost."""
+        evs, deadline = self._deferred
         if self.planner == "route" and not self._routes_reported() and now < deadline:
             return []
+        while evs:
+            ev = evs[0]
+            if ev.tick >= 0 and not self._poses_reached(ev.tick):
+                return []
+            evs.pop(0)
+            if self._evident(ev):
+                return self._restage(ev.event, now, sender=ev)
         self._deferred = None
-        return self._restage(reason, now, sender=ev) if self._evident(ev) else []
+        return []
+
+    def _plausible(self, st: Status) -> tuple[tuple[str, ...], str]:
+        """A status's route and action, if they can be a plan's: distinct unexplored goal
+        sectors, and one operator naming a vertex of the world; else none (counted), so a
+        faulty agent cannot grow every quiet stage with what it sends."""
+        route, doing = st.route, st.doing
+        left = set(self.unexplored())
+        if len(set(route)) != len(route) or not set(route) <= left:
+            self.drops["status_bad_route"] += 1
+            route = ()
+        op, _, target = doing.partition(" ")
+        if doing and (op not in ("FD", "TD", "GT") or target not in self.vertex_ids):
+            self.drops["status_bad_action"] += 1
+            doing = ""
+        return route, doing
 
     def _routes_reported(self) -> bool:
         cid = (self.current.input.epoch, self.current.input.stage)
@@ -354,7 +379,7 @@ class CoordinatorState:
         if not self._in_stage(st.robot):
             return []
         if st.input_digest == cur.input.digest():
-            rv.route = ((st.epoch, st.stage), st.route, st.doing)
+            rv.route = ((st.epoch, st.stage), *self._plausible(st))
         out = self._check_digests(st)
         if self._deferred is not None:
             out += self._try_deferred(now)
@@ -594,7 +619,9 @@ class CoordinatorState:
         return [self.ended]
 
     def _restage(self, reason: str, now: float, sender: Event | None = None) -> list[Output]:
-        self._deferred = None
+        if self._deferred is not None:  # events of the old stage that lost the race
+            self.drops["event_stale"] += len(self._deferred[0])
+            self._deferred = None
         self._learn()
         members = self.members
         if not members:

@@ -71,7 +71,7 @@ class _Process:
         self.paused = False
         self.late: dict[int, int] = {}
         self.keys = cfg.keys
-        self._agents = Presence(beat_lease(cfg.zenoh.lease_ms))  # tokens and beats
+        self._agents = Presence(beat_lease(cfg.zenoh.lease_ms), bound=cfg.keys.enabled)
         self.ros = None  # worldsim.ros2.RosRobots with --ros2
         bp = dict(encoding="application/msgpack", congestion_control=zenoh.CongestionControl.BLOCK)
         self.pose_pub = {r: session.declare_publisher(keys.pose(self.team, r), **bp)

@@ -281,31 +281,49 @@ class Presence:
     member's own undeclare shows no DELETE). Beats are tagged with the run's keys, bound to
     the nonce of the member's current token and counted up, so a copy can neither make nor
     replay them: a member silent for `lease` seconds is gone until it beats again. A new
-    token starts a lease of grace (its first beat may be on the way)."""
+    token starts a lease of grace (its first beat may be on the way); a token whose nonce
+    was seen before (the copy undeclared and declared again) keeps its last seq and gets no
+    grace. `bound` False (no keys: tokens carry no nonce): a beat's own nonce names the
+    process, a new one starts a new incarnation (nothing is protected without keys)."""
 
-    def __init__(self, lease: float):
+    _RETIRED = 64  # nonces remembered per id after their token went
+
+    def __init__(self, lease: float, bound: bool = True):
         self.lease = lease
+        self.bound = bound
         self._tokens = Tokens()
-        self._beat: dict[str, tuple[str, int, float]] = {}  # id -> (token nonce, seq, time)
+        self._beat: dict[str, tuple[str, int, float]] = {}  # id -> (nonce, seq, time)
+        self._retired: dict[str, dict[str, tuple[int, float]]] = {}  # id -> nonce -> seq, time
         self._silent: set[str] = set()
 
     def __contains__(self, ident: str) -> bool:
         return ident in self._tokens and ident not in self._silent
 
     def put(self, ident: str, key: str, nonce: str, now: float) -> bool:
-        """A token appeared; True if the id was not present."""
+        """A token appeared; True if the id was not present and is now."""
         was = ident in self
         self._tokens.put(ident, key)
-        self._beat[ident] = (nonce, -1, now)
+        old = self._retired.get(ident, {}).pop(nonce, None) if self.bound else None
         self._silent.discard(ident)
-        return not was
+        if old is None:
+            self._beat[ident] = (nonce, -1, now)
+        else:  # a token we saw go: its beats must go on from where they were
+            self._beat[ident] = (nonce, *old)
+            if now - old[1] > self.lease:
+                self._silent.add(ident)
+        return not was and ident in self
 
     def delete(self, ident: str, key: str) -> bool:
         """A token vanished; True if the id was present and is gone now."""
         was = ident in self
         if not self._tokens.delete(ident, key):
             return False
-        self._beat.pop(ident, None)
+        b = self._beat.pop(ident, None)
+        if b is not None and self.bound:
+            gone = self._retired.setdefault(ident, {})
+            gone[b[0]] = (b[1], b[2])
+            while len(gone) > self._RETIRED:
+                gone.pop(next(iter(gone)))
         self._silent.discard(ident)
         return was
 
@@ -317,7 +335,9 @@ class Presence:
         if b is None:
             return "early"
         if nonce != b[0]:
-            return "beat_other_token"
+            if self.bound:
+                return "beat_other_token"
+            b = (nonce, -1, b[2])  # without keys: another process, counting anew
         if seq <= b[1]:
             return "beat_replayed"
         self._beat[ident] = (nonce, seq, now)

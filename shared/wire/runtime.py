@@ -151,11 +151,15 @@ def beat_lease(lease_ms: int | None) -> float:
 class Beater:
     """A member's presence beats (`shared.wire.messages.Beat`) on its own thread, every
     BEAT_S, tagged for `to`: a thread of their own, so a long plan or a paused world
-    never silences a live member (a frozen process is Zenoh's lease to catch)."""
+    never silences a live member (a frozen process is Zenoh's lease to catch). `nonce` is
+    its token proof's; without keys (no proof) a random one names this process."""
 
     def __init__(self, session, key: str, keyring, sender: str, nonce: str, to):
+        import secrets
+
         from shared.wire.messages import Beat, encode
 
+        nonce = nonce or secrets.token_hex(4)
         self._pub = session.declare_publisher(key)
         self._key, self._keys, self._to = key, keyring, tuple(to)
         self._beat = lambda seq: encode(Beat(sender, nonce, seq))
@@ -164,16 +168,18 @@ class Beater:
         self._thread.start()
 
     def _run(self) -> None:
-        seq = 0
-        while True:
+        seq, told = 0, False
+        while not self._stop.is_set():
             body = self._beat(seq)
             try:
                 self._pub.put(body, attachment=self._keys.tag(self._key, body, self._to))
-            except Exception:  # the session is closing under us
-                return
-            seq += 1
-            if self._stop.wait(BEAT_S):
-                return
+                seq += 1
+            except Exception as e:  # say it once, keep beating: silence would evict us
+                if not told and not self._stop.is_set():
+                    told = True
+                    print(f"warning: a presence beat failed ({type(e).__name__}: {e}); "
+                          "retrying every beat", file=sys.stderr, flush=True)
+            self._stop.wait(BEAT_S)
 
     def close(self) -> None:
         self._stop.set()

@@ -552,3 +552,28 @@ def test_under_route_every_member_but_the_sender_carries_its_operator_in_progres
     other.on_pose(pose(1, vertex="d12", x=3.6, y=2.0, tick=2), 0.9, 1)
     (ns2,) = stages(other.on_event(event(1, 1, "done", vertex="d12", x=3.6, y=2.0), 1.0, 1))
     assert all(m.doing == "" and m.route == () for m in ns2.input.members)
+
+
+def test_an_event_the_poses_do_not_back_never_hides_one_they_do(world):
+    """Under `route` events wait for routes; a second event arriving meanwhile whose
+    vertex the poses do not show used to replace the first, and the stage was never formed."""
+    s = started(world, planner="route")
+    st1 = s.current.input
+    s.on_status(status(1, st1), 0.5, 1)
+    s.on_pose(pose(1, vertex="d12", x=3.6, y=2.0, tick=2), 0.9, 1)
+    assert stages(s.on_event(event(1, 1, "done", vertex="d12", x=3.6, y=2.0), 1.0, 1)) == []
+    assert stages(s.on_event(event(2, 1, "done", vertex="d23", x=7.8, y=2.0), 1.1, 2)) == []
+    (ns,) = stages(s.on_status(status(2, st1), 1.2, 2))
+    assert ns.reason == "done" and ns.input.members[0].vertex == "d12"
+    assert s.drops.get("event_vertex_mismatch", 0) == 0 and s.drops["event_stale"] == 1
+
+
+def test_a_status_s_route_and_action_are_relayed_only_if_a_plan_could_have_them(world):
+    s = started(world, planner="route")
+    st1 = s.current.input
+    s.on_status(status(1, st1, route=("s3", "s3"), doing="XX d12"), 0.5, 1)
+    s.on_status(status(2, st1, route=("s1",), doing="GT nowhere"), 0.5, 2)  # s1 is visited
+    assert s.robots[1].route[1:] == ((), "") and s.robots[2].route[1:] == ((), "")
+    assert s.drops["status_bad_route"] == 2 and s.drops["status_bad_action"] == 2
+    s.on_status(status(1, st1, route=("s3",), doing="FD d12"), 0.6, 1)
+    assert s.robots[1].route[1:] == (("s3",), "FD d12")

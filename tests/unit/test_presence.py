@@ -52,3 +52,26 @@ def test_beats_are_messages_with_owned_keys():
     assert owner_of(keys.beat("t", "coordinator")) == "coordinator"
     assert keys.parse_robot(keys.beat("t", "agent", 2)) == 2
     assert token_nonce("0a1b2c3d-ff-ee") == "0a1b2c3d" and token_nonce(None) == ""
+
+
+def test_a_copy_undeclared_and_declared_again_gets_no_grace_and_no_replay():
+    p = Presence(lease=5.0)
+    p.put("2", "k/2/aa-t", "aa", now=0.0)
+    assert p.beat("2", "aa", 7, now=1.0) == "ok"
+    assert p.expire(now=6.5) == ["2"]  # the member died; a copy keeps its key alive
+    assert not p.delete("2", "k/2/aa-t")  # the copy goes: nobody was present anyway
+    assert not p.put("2", "k/2/aa-t", "aa", now=7.0)  # ...and comes back: not present
+    assert "2" not in p
+    assert p.beat("2", "aa", 7, now=7.1) == "beat_replayed"  # its recorded beats
+    assert "2" not in p
+    # a restarted member declares a new token: a new nonce, its own lease of grace
+    assert p.put("2", "k/2/bb-t", "bb", now=8.0) and "2" in p
+
+
+def test_without_keys_a_beat_s_own_nonce_names_the_process():
+    p = Presence(lease=5.0, bound=False)
+    p.put("c", "k/c", "", now=0.0)  # no proof, no nonce
+    assert p.beat("", "", 0, now=0.1) == "early"
+    assert p.beat("c", "p1", 0, now=0.1) == "ok" and p.beat("c", "p1", 50, now=0.2) == "ok"
+    assert p.beat("c", "p1", 3, now=0.3) == "beat_replayed"
+    assert p.beat("c", "p2", 0, now=0.4) == "ok"  # a restarted process counts from 0

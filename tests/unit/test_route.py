@@ -170,6 +170,7 @@ def test_a_member_in_the_middle_of_an_operator_finishes_it_first():
     pl = Planner(world)
     busy = [(rec, i) for rec in run.stages for i, x in enumerate(rec.input.members) if x.doing]
     assert len(busy) > 20
+    kept = 0
     for rec, i in busy:
         x = rec.input.members[i]
         ctx = _ctx(pl, rec.input)
@@ -177,13 +178,19 @@ def test_a_member_in_the_middle_of_an_operator_finishes_it_first():
         if a is not None:  # still admissible and not finished: it is the member's action
             assert f"{a.op} {ctx.model.ids[a.target]}" == x.doing
             assert pl.plan(rec.input).actions[i] == a
-    # an operator that is not admissible from the member's vertex is ignored
+            kept += 1
+    assert kept > 20
+
+    def with_doing(st, i, d):
+        return dataclasses.replace(st, members=tuple(
+            dataclasses.replace(x, doing=d) if k == i else x for k, x in enumerate(st.members)))
+
+    # an operator that is not admissible from the member's vertex is ignored: the plan is
+    # the one of the same stage without it
     rec, i = busy[0]
-    bad = dataclasses.replace(rec.input, members=tuple(
-        dataclasses.replace(x, doing="GT nowhere") if k == i else x
-        for k, x in enumerate(rec.input.members)))
+    bad = with_doing(rec.input, i, "GT nowhere")
     assert R.doing(_ctx(pl, bad), i) is None
-    pl.plan(bad)
+    assert pl.plan(bad).actions == pl.plan(with_doing(rec.input, i, "")).actions
 
 
 def _reachable(world, beliefs) -> bool:
