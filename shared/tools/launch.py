@@ -164,14 +164,7 @@ def _observer(cfg: TeamRun, ep: list[str], ring: Keyring):
             _record(stack, obs, cfg)
         lock = threading.Lock()
 
-        def on_status(sample) -> None:
-            r = keys.parse_robot(str(sample.key_expr))
-            if r is None or not ring.check(sample, agent_role(r)):
-                return
-            try:
-                st = decode(sample.payload.to_bytes(), Status)
-            except DecodeError:
-                return
+        def write(st: Status) -> None:
             with lock:
                 out.write(json.dumps({"robot": st.robot, "epoch": st.epoch, "stage": st.stage,
                                       "vertex": st.vertex, "action": st.action,
@@ -179,8 +172,24 @@ def _observer(cfg: TeamRun, ep: list[str], ring: Keyring):
                                       "mode": st.mode, "distance": st.distance,
                                       "energy": st.energy, "plan_ms": st.plan_ms}) + "\n")
 
-        obs.declare_subscriber(keys.all_status(cfg.team), on_status)
+        obs.declare_subscriber(keys.all_status(cfg.team), status_sink(ring, write))
         yield obs
+
+
+def status_sink(ring: Keyring, take: Callable[[Status], None]):
+    """A subscriber callback that hands `take` every agent status that authenticates as
+    its robot's and decodes (the rest is not the team's: left out)."""
+    def on_status(sample) -> None:
+        r = keys.parse_robot(str(sample.key_expr))
+        if r is None or not ring.check(sample, agent_role(r)):
+            return
+        try:
+            st = decode(sample.payload.to_bytes(), Status)
+        except DecodeError:
+            return
+        take(st)
+
+    return on_status
 
 
 def _record(stack: ExitStack, obs, cfg: TeamRun) -> None:

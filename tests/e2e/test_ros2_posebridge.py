@@ -27,10 +27,11 @@ import pytest
 
 from shared.wire import keys
 from shared.wire.auth import Keyring, TeamKeys, agent_role, write_key_files
-from shared.wire.messages import DecodeError, Status, decode
+from shared.wire.messages import Status
 from shared.wire.stagelog import replay
 from shared.wire.supervise import Supervisor, free_ports, python_cmd
 from shared.wire.transport import ZenohArgs, open_session
+from shared.tools.launch import status_sink
 
 pytest.importorskip("rosbags")
 
@@ -40,19 +41,12 @@ _EP = "tcp/127.0.0.1:{}"
 
 def _statuses(session, ring: Keyring, team: str, into: dict, lock: threading.Lock) -> None:
     """Every authenticated agent status: (epoch, stage) -> robot -> (input, solution)."""
-    def on_status(sample) -> None:
-        r = keys.parse_robot(str(sample.key_expr))
-        if r is None or not ring.check(sample, agent_role(r)):
-            return
-        try:
-            st = decode(sample.payload.to_bytes(), Status)
-        except DecodeError:
-            return
+    def take(st: Status) -> None:
         if st.input_digest and st.mode == "run":
             with lock:
                 into[(st.epoch, st.stage)][st.robot] = (st.input_digest, st.solution_digest)
 
-    session.declare_subscriber(keys.all_status(team), on_status)
+    session.declare_subscriber(keys.all_status(team), status_sink(ring, take))
 
 
 def _world_state(session, ring: Keyring, team: str) -> dict:

@@ -130,5 +130,10 @@ def test_an_agent_killed_under_nashteam_run_is_a_fault_the_team_absorbs(tmp_path
         run.close()
     out = "\n".join(run.lines) + rest
     assert "warning: agent-2 exited (-9) before the end; the team carries on without it" in out
-    assert "status: complete" in run.lines, run.lines[-20:]
-    assert rc == 0 and "exited unexpectedly" not in out
+    # the survivors' outcome (complete, or unreachable where robot 2's body closes a door:
+    # when it dies depends on the load; tests/faults/test_completion.py checks outcomes)
+    status = next(ln for ln in run.lines if ln.startswith("status:"))
+    assert status in ("status: complete", "status: unreachable") or \
+        status.startswith("status: unreachable ("), run.lines[-20:]
+    assert rc == (0 if status == "status: complete" else 3)
+    assert "exited unexpectedly" not in out
