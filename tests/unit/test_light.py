@@ -1,8 +1,6 @@
 """Light agents (issue 18): the own routines that replace scipy in an agent return what
 scipy returns, and an agent's process does not import the heavy libraries."""
 
-import subprocess
-import sys
 
 import numpy as np
 from hypothesis import given, settings
@@ -14,6 +12,7 @@ from scipy.sparse.csgraph import dijkstra
 from shared.core.model import INF, Model
 from shared.core.solvers import min_assignment
 from shared.core.worldgen import generate
+from tests.imports import modules_after
 
 
 @st.composite
@@ -82,10 +81,7 @@ def test_min_assignment_total_equals_scipy(m):
 
 
 def _imported(code: str) -> set[str]:
-    out = subprocess.run([sys.executable, "-c", code + "\nimport sys\n"
-                          "print(' '.join(sorted({m.split('.')[0] for m in sys.modules})))"],
-                         capture_output=True, text=True, timeout=60, check=True)
-    return set(out.stdout.split())
+    return {m.split(".")[0] for m in modules_after(code)}
 
 
 def test_agent_imports_no_scipy_until_a_planner_needs_it():

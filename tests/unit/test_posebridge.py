@@ -6,7 +6,6 @@ from __future__ import annotations
 import json
 import math
 import subprocess
-import sys
 from pathlib import Path
 
 import msgpack
@@ -19,6 +18,7 @@ from shared.wire import ros2  # noqa: E402
 from shared.wire.messages import DropCounter  # noqa: E402
 from shared.wire.ros2 import RosBodyConfig  # noqa: E402
 from worldsim.posebridge import PoseBridge, load_robots  # noqa: E402
+from tests.imports import modules_after  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[2]
 TF = (3.0, -1.0, math.pi / 2)  # map -> world: rotate a quarter turn, then shift
@@ -178,13 +178,9 @@ def test_the_command_exits_2_with_one_line_for_a_bad_config_or_a_router_it_canno
 
 
 def test_the_bridge_imports_no_physics():
-    code = ("import sys\n"
-            "from shared.cli import build_parser\n"
-            "build_parser('posebridge')\n"
-            "import worldsim.posebridge\n"
-            "print(sorted(m for m in sys.modules if m.split('.')[0] == 'pymunk'"
-            " or m in ('worldsim.engine', 'worldsim.physics', 'worldsim.sim')))\n")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                         cwd=ROOT, timeout=60)
-    assert out.returncode == 0, out.stderr
-    assert out.stdout.split() == ["[]"]
+    mods = modules_after("from shared.cli import build_parser\n"
+                         "build_parser('posebridge')\n"
+                         "import worldsim.posebridge\n")
+    bad = sorted(m for m in mods if m.split(".")[0] == "pymunk"
+                 or m in ("worldsim.engine", "worldsim.physics", "worldsim.sim"))
+    assert bad == []

@@ -3,13 +3,12 @@
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 
 import pytest
 
 from shared.wire.recording import (COUNTS_NAME, Derived, Header, Record, RecordingError, Schema,
                                    Writer, counts, iter_messages, read)
+from tests.imports import modules_after
 
 pytest.importorskip("mcap")
 
@@ -128,17 +127,14 @@ def test_derived_messages_are_written_and_a_failing_derive_is_counted_not_raised
 
 
 def test_a_process_that_does_not_record_imports_neither_mcap_nor_foxglove():
-    code = ("import sys\n"
-            "import agent.node, coordinator.node, worldsim.engine, shared.cli\n"
-            "import shared.commands.agent, shared.commands.coordinator, shared.commands.worldsim\n"
-            "import shared.commands.inspect, shared.commands.plan, shared.commands.run\n"
-            "import shared.tools.launch, shared.wire.recording, shared.tools.scene\n"
-            "bad = sorted(m for m in sys.modules if m.split('.')[0] in "
-            "('mcap', 'foxglove', 'google', 'zstandard', 'lz4'))\n"
-            "print(bad)\n")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
-    assert out.returncode == 0, out.stderr
-    assert out.stdout.strip() == "[]"
+    mods = modules_after(
+        "import agent.node, coordinator.node, worldsim.engine, shared.cli\n"
+        "import shared.commands.agent, shared.commands.coordinator, shared.commands.worldsim\n"
+        "import shared.commands.inspect, shared.commands.plan, shared.commands.run\n"
+        "import shared.tools.launch, shared.wire.recording, shared.tools.scene\n")
+    bad = sorted(m for m in mods if m.split(".")[0] in
+                 ("mcap", "foxglove", "google", "zstandard", "lz4"))
+    assert bad == []
 
 
 def test_a_status_before_the_first_stage_makes_no_team_message_of_stage_zero():

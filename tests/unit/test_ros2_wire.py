@@ -2,34 +2,26 @@
 
 from __future__ import annotations
 
-import subprocess
-import sys
-from pathlib import Path
-
 import pytest
 
 from shared.wire.messages import Ack, Clock, DecodeError, decode, encode
-
-ROOT = Path(__file__).resolve().parents[2]
+from tests.imports import modules_after
 
 
 def test_an_agent_on_the_worldsim_body_never_imports_rosbags():
-    code = ("import sys\n"
-            "from agent.node import AgentConfig, Agent, run_agent\n"
-            "from agent.body import make_body\n"
-            "from shared.wire.transport import ZenohArgs\n"
-            "from tests.integration.inprocess import _Session\n"
-            "from shared.wire.messages import DropCounter\n"
-            "import shared.commands.agent, worldsim.sim\n"
-            "b = make_body(AgentConfig(1, ZenohArgs()), None, _Session(), DropCounter())\n"
-            "b.command(0, 0.0, 0.0, 0, 0)\n"
-            "bad = sorted(m for m in sys.modules if m.split('.')[0] in "
-            "('rosbags', 'zenoh_ros2_sdk') or m in ('agent.ros2body', 'shared.wire.ros2'))\n"
-            "print(type(b).__name__, bad)\n")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                         cwd=ROOT, timeout=60)
-    assert out.returncode == 0, out.stderr
-    assert out.stdout.split() == ["WorldsimBody", "[]"]
+    mods = modules_after(
+        "from agent.node import AgentConfig, Agent, run_agent\n"
+        "from agent.body import make_body\n"
+        "from shared.wire.transport import ZenohArgs\n"
+        "from tests.integration.inprocess import _Session\n"
+        "from shared.wire.messages import DropCounter\n"
+        "import shared.commands.agent, worldsim.sim\n"
+        "b = make_body(AgentConfig(1, ZenohArgs()), None, _Session(), DropCounter())\n"
+        "b.command(0, 0.0, 0.0, 0, 0)\n"
+        "assert type(b).__name__ == 'WorldsimBody', type(b).__name__\n")
+    bad = sorted(m for m in mods if m.split(".")[0] in ("rosbags", "zenoh_ros2_sdk")
+                 or m in ("agent.ros2body", "shared.wire.ros2"))
+    assert bad == []
 
 
 pytest.importorskip("rosbags")
