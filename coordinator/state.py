@@ -619,8 +619,9 @@ class CoordinatorState:
         return [self.ended]
 
     def _restage(self, reason: str, now: float, sender: Event | None = None) -> list[Output]:
-        if self._deferred is not None:  # events of the old stage that lost the race
-            self.drops["event_stale"] += len(self._deferred[0])
+        if self._deferred is not None:
+            if self._deferred[0]:  # events of the old stage that lost the race
+                self.drops["event_stale"] += len(self._deferred[0])
             self._deferred = None
         self._learn()
         members = self.members
