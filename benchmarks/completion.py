@@ -3,7 +3,8 @@
 Run `python benchmarks/completion.py` (the full sweep: offices `nashteam worldgen --rooms
 {6, 12, 20} --seed {1..4} --robots K`, K in {2, 4, 6, 8}, plus the paper office with 3
 robots; every run `nashteam run WORLD --timeout 300`, real processes, one team at a time)
-or `--quick` (3 worlds). Per run it records the physical outcome (status and unreachable
+or `--quick` (3 worlds); `--rooms`, `--seeds`, `--teams` and `--sim-seed` sweep other
+offices than these (worlds the project was not tuned on). Per run it records the physical outcome (status and unreachable
 set from the coordinator's summary), the simulated completion time, stages, failed stages
 and wall time, and compares them with the expected outcome: the logical simulator
 (`plan --mode event`) on the world with worldsim's true door states (the doors its seed
@@ -127,18 +128,18 @@ def run_cell(cell: Cell, world_arg: str, sim_seed: int, timeout: float, folder: 
     return cell
 
 
-def cells(quick: bool) -> list[tuple[str, int, int, int]]:
-    if quick:
+def cells(args) -> list[tuple[str, int, int, int]]:
+    if args.quick:
         return list(QUICK)
-    out = [("gen", r, s, k) for r in ROOMS for s in SEEDS for k in TEAMS]
-    return out + [("paper", 0, 0, 3)]
+    out = [("gen", r, s, k) for r in args.rooms for s in args.seeds for k in args.teams]
+    return out + ([("paper", 0, 0, 3)] if args.paper else [])
 
 
 def sweep(args) -> list[Cell]:
     results = []
     with tempfile.TemporaryDirectory(prefix="completion-") as tmp:
         folder = Path(tmp)
-        for kind, rooms, seed, k in cells(args.quick):
+        for kind, rooms, seed, k in cells(args):
             path = make_world(kind, rooms, seed, k, folder)
             if path is None:
                 print(f"skip rooms={rooms} seed={seed} K={k}: worldgen cannot place {k} robots",
@@ -204,8 +205,8 @@ def report(results: list[Cell], rep: dict | None, args) -> str:
     lines = [
         "# Physical completion sweep",
         "",
-        f"Command: `python benchmarks/completion.py{' --quick' if args.quick else ''}"
-        f"{' --repeats' if rep else ''}` (worldsim seed {args.sim_seed}, "
+        f"Command: `{' '.join(['python', 'benchmarks/completion.py', *sys.argv[1:]])}`"
+        f" (worldsim seed {args.sim_seed}, "
         f"`nashteam run --timeout {args.timeout:g}`), {platform.node()} "
         f"({os.cpu_count()} cores), {time.strftime('%Y-%m-%d')}.",
         "",
@@ -266,6 +267,11 @@ def main() -> int:
     p.add_argument("--repeats", action="store_true", help="also the three-repeat digest check")
     p.add_argument("--timeout", type=float, default=300.0)
     p.add_argument("--sim-seed", type=int, default=0, help="worldsim seed (doors, furniture)")
+    p.add_argument("--rooms", type=int, nargs="+", default=ROOMS, help="office sizes")
+    p.add_argument("--seeds", type=int, nargs="+", default=SEEDS, help="worldgen seeds")
+    p.add_argument("--teams", type=int, nargs="+", default=TEAMS, help="team sizes")
+    p.add_argument("--no-paper", dest="paper", action="store_false",
+                   help="leave the paper office out")
     p.add_argument("--no-write", action="store_true")
     args = p.parse_args()
     results = sweep(args)
