@@ -272,13 +272,10 @@ class Beat(Message):
 
 def encode(msg: Message) -> bytes:
     d = {"v": SCHEMA, "kind": msg.KIND}
-    for f in fields(msg):
-        val = getattr(msg, f.name)
-        d[f.name] = list(val) if isinstance(val, tuple) else val
+    for name in _spec(type(msg)).names:
+        val = getattr(msg, name)
+        d[name] = list(val) if isinstance(val, tuple) else val
     return msgpack.packb(d, use_bin_type=True)
-
-
-_HINTS: dict[type, dict[str, Any]] = {}
 
 
 def decode(data: bytes, kind: type[T]) -> T:
@@ -295,45 +292,94 @@ def decode(data: bytes, kind: type[T]) -> T:
         raise DecodeError(f"schema version {d.get('v')!r}, expected {SCHEMA}")
     if d.get("kind") != kind.KIND:
         raise DecodeError(f"kind {d.get('kind')!r}, expected {kind.KIND!r}")
-    hints = _HINTS.get(kind)
-    if hints is None:
-        hints = _HINTS[kind] = get_type_hints(kind)
+    spec = _spec(kind)
     args = {}
-    for f in fields(kind):
-        if f.name not in d:
-            if f.default is not MISSING:
-                continue
-            raise DecodeError(f"missing field {f.name!r}")
-        args[f.name] = _coerce(d[f.name], hints[f.name], f.name)
-    extra = set(d) - {f.name for f in fields(kind)} - {"v", "kind"}
-    if extra:
-        raise DecodeError(f"unknown fields {sorted(extra)}")
+    for name, coerce, required in spec.fields:
+        if name in d:
+            args[name] = coerce(d[name], name)
+        elif required:
+            raise DecodeError(f"missing field {name!r}")
+    if len(d) > len(args) + 2:
+        extra = set(d) - spec.allowed
+        if extra:
+            raise DecodeError(f"unknown fields {sorted(extra)}")
     msg = kind(**args)
     msg.validate()
     return msg
 
 
-def _coerce(x: Any, t: Any, name: str) -> Any:
-    if t is bool:
-        if isinstance(x, bool):
-            return x
-    elif t is int:
-        if isinstance(x, int) and not isinstance(x, bool) and -(2**62) < x < 2**62:
-            return x
-    elif t is float:
-        if isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x):
-            return float(x)
-    elif t is str:
-        if isinstance(x, str) and len(x) <= 4096:
-            return x
-    elif t is bytes:
-        if isinstance(x, bytes):
-            return x
-    elif getattr(t, "__origin__", None) is tuple:
-        inner = t.__args__[0]
-        if isinstance(x, list) and len(x) <= 100_000:
-            return tuple(_coerce(e, inner, name) for e in x)
-    raise DecodeError(f"field {name!r} has the wrong type")
+@dataclass(frozen=True, slots=True)
+class _Spec:
+    """A message kind's fields in order, each (name, coerce(value, name), required)."""
+
+    names: tuple[str, ...]
+    fields: tuple[tuple[str, Any, bool], ...]
+    allowed: frozenset[str]
+
+
+_SPECS: dict[type, _Spec] = {}
+
+
+def _spec(kind: type) -> _Spec:
+    spec = _SPECS.get(kind)
+    if spec is None:
+        hints = get_type_hints(kind)
+        fs = fields(kind)
+        spec = _SPECS[kind] = _Spec(
+            tuple(f.name for f in fs),
+            tuple((f.name, _coercer(hints[f.name]), f.default is MISSING) for f in fs),
+            frozenset(f.name for f in fs) | {"v", "kind"})
+    return spec
+
+
+def _wrong(name: str) -> DecodeError:
+    return DecodeError(f"field {name!r} has the wrong type")
+
+
+def _int(x: Any, name: str) -> int:
+    if type(x) is int and -(2**62) < x < 2**62:  # type(): a bool is no int here
+        return x
+    raise _wrong(name)
+
+
+def _float(x: Any, name: str) -> float:
+    if (type(x) is float or type(x) is int) and math.isfinite(x):
+        return float(x)
+    raise _wrong(name)
+
+
+def _str(x: Any, name: str) -> str:
+    if isinstance(x, str) and len(x) <= 4096:
+        return x
+    raise _wrong(name)
+
+
+def _bool(x: Any, name: str) -> bool:
+    if isinstance(x, bool):
+        return x
+    raise _wrong(name)
+
+
+def _bytes(x: Any, name: str) -> bytes:
+    if isinstance(x, bytes):
+        return x
+    raise _wrong(name)
+
+
+def _coercer(t: Any):
+    """The checking conversion of a wire value to field type t (DecodeError if it is not one)."""
+    simple = {bool: _bool, int: _int, float: _float, str: _str, bytes: _bytes}
+    if t in simple:
+        return simple[t]
+    if getattr(t, "__origin__", None) is tuple:
+        inner = _coercer(t.__args__[0])
+
+        def seq(x: Any, name: str) -> tuple:
+            if isinstance(x, list) and len(x) <= 100_000:
+                return tuple([inner(e, name) for e in x])
+            raise _wrong(name)
+        return seq
+    raise TypeError(f"no wire coercion for field type {t!r}")
 
 
 def _positive_id(r: int) -> None:
