@@ -23,7 +23,7 @@ import msgpack
 
 from shared.wire.auth import Keyring, Presence, Tokens, agent_role, token_nonce
 from shared.wire.stagelog import StageLog
-from coordinator.state import SENDER, CoordinatorState, NewStage, Report, RunEnd
+from coordinator.state import SENDER, START_WAIT, CoordinatorState, NewStage, Report, RunEnd
 from shared.wire import keys
 from shared.wire.messages import Beat, DecodeError, DropCounter, Event, Pose, Stage, Status, decode, encode
 from shared.wire.runtime import Beater, announce_ready, beat_lease, team_session
@@ -47,6 +47,7 @@ class CoordinatorConfig:
     summary: Path
     robots: int | None = None
     settle: float = 0.5  # s after a restart before the first stage may form
+    start_wait: float = START_WAIT  # s the first stage waits for every expected robot
     query_timeout: float = 1.0  # s to wait for agents' state replies after a restart
     game: str = "team"
     energy: str = "physical"
@@ -89,6 +90,7 @@ class Coordinator:
             print(f"coordinator: warning: {w}", file=sys.stderr, flush=True)
         self.state = CoordinatorState.resume(
             cfg.world, self.team, cfg.robots, rp, time.monotonic(), settle=cfg.settle,
+            start_wait=cfg.start_wait,
             game=cfg.game, energy=cfg.energy, planner=cfg.planner)
         self.restart = self.state.restart
         if self.restart:  # the crashed run's stages count in this run's END line and summary
@@ -395,6 +397,10 @@ class Coordinator:
                 self.run_info.last_stage_msg = msg
                 self._stage_pub.put(msg, attachment=self.keys.tag(
                     keys.stage(self.team), msg, self._stage_readers))
+                if o.reason == "start" and self.state.missing_at_start:
+                    gone = ",".join(f"agent-{r}" for r in self.state.missing_at_start)
+                    self.out(f"START without {gone}: not here {self.cfg.start_wait:g} s after "
+                             f"the coordinator started; each joins when it comes")
                 self.out(f"STAGE {si.epoch}.{si.stage} reason={o.reason} "
                          f"members={','.join(str(m.robot) for m in si.members)} "
                          f"visited={len(si.visited)}/{len(si.goal)} tick={o.tick} "

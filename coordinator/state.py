@@ -69,6 +69,9 @@ POSE_HISTORY = 256  # poses kept per robot to check an event against the pose of
 POSE_MAX_AGE = 10  # ticks (0.5 s at 20 Hz): the oldest pose that speaks for an event's tick
 SEEN_MAX = 4096  # remembered events (duplicate detection); older stages' are forgotten first
 IGNORED_MAX = 256  # distinct outsiders' ids counted by name; the rest under "(others)"
+# s from the coordinator's start after which the first stage forms without the expected
+# robots not here yet (they join later, each with a join stage)
+START_WAIT = 60.0
 ROUTES_WAIT_S = 1.0  # `route`: an event's stage waits this long at most for members' routes
 
 
@@ -136,7 +139,8 @@ class CoordinatorState:
                  epoch: int = 1, next_stage: int = 1, visited: tuple[str, ...] | None = None,
                  beliefs: dict[str, int] | None = None, restart: bool = False,
                  settle: float = 0.5, now: float = 0.0, game: str = "team",
-                 energy: str = "physical", planner: str = "game"):
+                 energy: str = "physical", planner: str = "game",
+                 start_wait: float = START_WAIT):
         ids = [r.id for r in world.robots]
         n = len(ids) if robots is None else robots
         if not 1 <= n <= len(ids):
@@ -154,7 +158,9 @@ class CoordinatorState:
         self.next_stage = next_stage
         self.restart = restart
         self.settle = settle
+        self.start_wait = start_wait
         self.started_at = now
+        self.missing_at_start: tuple[int, ...] = ()  # expected robots the first stage went without
         self.game, self.energy, self.planner = game, energy, planner
         self.visited: set[str] = set(v for v in (visited or ()) if v in self._goal_set)
         self.beliefs: dict[str, int] = dict(default_beliefs(world))
@@ -399,8 +405,14 @@ class CoordinatorState:
                 return []
             reason = "restart"
         else:
-            if any(r not in posed for r in self.expected):
-                return []
+            missing = tuple(r for r in self.expected if r not in posed)
+            if missing:
+                # a robot that never comes (its agent died while starting) must not hold
+                # the team forever: after the start wait, start with whoever is here
+                if now - self.started_at < self.start_wait or not any(
+                        r in posed for r in self.expected):
+                    return []
+                self.missing_at_start = missing
             reason = "start"
         return self._restage(reason, now)
 

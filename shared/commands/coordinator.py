@@ -39,6 +39,10 @@ def configure(p: argparse.ArgumentParser) -> None:
                         "uncoordinated, greedy, lookahead[-H], optimal, route")
     p.add_argument("--settle", type=float, default=0.5, metavar="S",
                    help="after a restart, seconds before the first stage may form (default 0.5)")
+    p.add_argument("--start-wait", type=float, default=None, metavar="S",
+                   help="seconds the first stage waits for every expected robot; then the "
+                        "team starts with the robots that are here, the others join when "
+                        "they come (default 60)")
     p.add_argument("--query-timeout", type=float, default=1.0, metavar="S",
                    help="after a restart, seconds to wait for agents' state replies (default 1)")
     add_zenoh_args(p)
@@ -62,8 +66,9 @@ def run(args: argparse.Namespace) -> int:
         planner = canonical(args.planner)
     except ValueError as e:
         raise UsageError(f"--planner: {e}") from None
-    for flag, v in (("--settle", args.settle), ("--query-timeout", args.query_timeout)):
-        if v < 0:
+    for flag, v in (("--settle", args.settle), ("--query-timeout", args.query_timeout),
+                    ("--start-wait", args.start_wait)):
+        if v is not None and v < 0:
             raise UsageError(f"{flag} must be >= 0, not {v:g}")
     log = args.log if args.log is not None else default_log(z.team)
     summary = args.summary if args.summary is not None else default_summary(log)
@@ -72,7 +77,8 @@ def run(args: argparse.Namespace) -> int:
     cfg = CoordinatorConfig(world=world, zenoh=z, log=log, summary=summary, robots=args.robots,
                             settle=args.settle, query_timeout=args.query_timeout,
                             game=args.game, energy=args.energy, planner=planner,
-                            keys=keyring_for(z.key_file, z.team, "coordinator"))
+                            keys=keyring_for(z.key_file, z.team, "coordinator"),
+                            **({} if args.start_wait is None else {"start_wait": args.start_wait}))
     stop = stop_event()
     from shared.wire.stagelog import LogError
 

@@ -28,6 +28,9 @@ def configure(p: argparse.ArgumentParser) -> None:
                         "(docs/ros2.md)")
     p.add_argument("--run-dir", default=None, help="run folder (default runs/<time>-<world>)")
     p.add_argument("--timeout", type=float, default=300.0, help="wall seconds before giving up")
+    p.add_argument("--start-wait", type=float, default=None, metavar="S",
+                   help="the coordinator's --start-wait: seconds the first stage waits for "
+                        "every robot (default 60)")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
     p.add_argument("--no-record", action="store_true",
                    help="do not record the run's Zenoh traffic into run.mcap")
@@ -51,6 +54,8 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError(f"--team: {e}") from None
     if args.rtf is not None and not (math.isfinite(args.rtf) and args.rtf >= 0):
         raise UsageError(f"--rtf {args.rtf:g}: give a real-time factor >= 0 (0: unpaced)")
+    if args.start_wait is not None and not (math.isfinite(args.start_wait) and args.start_wait >= 0):
+        raise UsageError(f"--start-wait {args.start_wait:g}: give seconds >= 0")
     if not (math.isfinite(args.timeout) and args.timeout > 0):
         raise UsageError(f"--timeout {args.timeout:g}: give a positive number of seconds")
     from shared.core.planners import canonical
@@ -66,7 +71,7 @@ def run(args: argparse.Namespace) -> int:
                             team=args.team, seed=args.seed, rtf=args.rtf, timeout=args.timeout,
                             quiet=args.quiet, record=not args.no_record,
                             report=not args.no_report, planner=planner,
-                            body=args.body))
+                            body=args.body, start_wait=args.start_wait))
 
 
 def _writable_dir(d: Path) -> Path:

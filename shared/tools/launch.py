@@ -52,6 +52,7 @@ class TeamRun:
     report: bool = True
     planner: str = "game"  # the stage inputs' planner field (shared.core.planners.canonical)
     body: str = "worldsim"  # "ros2": worldsim --ros2, every agent on a ROS 2 body (docs/ros2.md)
+    start_wait: float | None = None  # the coordinator's --start-wait (None: its default)
 
 
 class Interrupted(KeyboardInterrupt):
@@ -110,9 +111,9 @@ def run_team(cfg: TeamRun, on_line: Callable[[str, str], None] | None = None) ->
                     "agent", "--id", str(rid), "--world", cfg.world_arg, "--listen", ep[3 + i],
                     "--connect", ep[0], "--connect", ep[1], "--team", cfg.team,
                     "--key-file", str(kdir / f"{agent_role(rid)}.key"), *_ros_agent(cfg, rid, ep)))
-            for rid in cfg.robots:
-                sup.get(f"agent-{rid}").wait_ready(30)
-            _supervise(sup, co, cfg, t0 + cfg.timeout)
+            lost = _wait_agents(sup, cfg)
+            if len(lost) < len(cfg.robots):
+                _supervise(sup, co, cfg, t0 + cfg.timeout, lost)
             time.sleep(0.2)  # last statuses (agents report their end) reach the recorder
         codes = sup.stop_all()
     return _finish(cfg, time.monotonic() - t0, codes)
@@ -139,6 +140,7 @@ def _start_sim(sup: Supervisor, cfg: TeamRun, ep: list[str], kdir: Path):
         "coordinator", "--world", cfg.world_arg, "--robots", n, "--listen", ep[1],
         "--connect", ep[0], "--log", str(cfg.run_dir / "stages.log"),
         "--summary", str(cfg.run_dir / "summary.json"), "--planner", cfg.planner, *team,
+        *(["--start-wait", str(cfg.start_wait)] if cfg.start_wait is not None else []),
         "--key-file", str(kdir / "coordinator.key")))
     co.wait_ready(30)
     return co
@@ -205,12 +207,29 @@ def _record(stack: ExitStack, obs, cfg: TeamRun) -> None:
     stack.callback(recorder.close)
 
 
-def _supervise(sup: Supervisor, co, cfg: TeamRun, deadline: float) -> None:
+def _wait_agents(sup: Supervisor, cfg: TeamRun) -> set[str]:
+    """Wait until every agent is up; the names of those that died while starting (a
+    robot lost before the first stage: the coordinator starts without it after its start
+    wait, docs/faults.md), each said once."""
+    lost: set[str] = set()
+    for rid in cfg.robots:
+        name = f"agent-{rid}"
+        try:
+            sup.get(name).wait_ready(30)
+        except RuntimeError:  # it exited before its ready line
+            lost.add(name)
+            print(f"warning: {name} exited ({sup.get(name).proc.returncode}) while starting; "
+                  f"the team starts without it; see {cfg.run_dir / 'logs'}", file=sys.stderr)
+    if len(lost) == len(cfg.robots):
+        print("error: every agent exited while starting", file=sys.stderr)
+    return lost
+
+
+def _supervise(sup: Supervisor, co, cfg: TeamRun, deadline: float, lost: set[str]) -> None:
     """Wait for the coordinator to end the run. An agent that dies before that is a fault
     the team absorbs (a robot lost: the coordinator restages without it, docs/faults.md):
     said once, and the run goes on. worldsim dying ends it (no world, no end)."""
     ended = lambda: any(x.startswith("END") for x in co.lines)  # noqa: E731
-    lost: set[str] = set()
     while co.alive() and time.monotonic() < deadline:
         # agents leave on their own once the run has ended; before that, any exit is news
         dead = [c for c in sup.children if c is not co and not c.alive()

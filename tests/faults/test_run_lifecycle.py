@@ -137,3 +137,33 @@ def test_an_agent_killed_under_nashteam_run_is_a_fault_the_team_absorbs(tmp_path
         status.startswith("status: unreachable ("), run.lines[-20:]
     assert rc == (0 if status == "status: complete" else 3)
     assert "exited unexpectedly" not in out
+
+
+def test_an_agent_killed_while_starting_does_not_hold_the_team(tmp_path):
+    """A robot whose process dies before it is up (here: the moment it is started) is
+    lost before the first stage: the launcher says so and goes on, the coordinator starts
+    without it after its start wait, and the others explore (before: a traceback from the
+    launcher, or a coordinator waiting for it for ever)."""
+    run = _Run(tmp_path, "--start-wait", "3", world="paper-office")
+    try:
+        deadline = time.monotonic() + 30
+        while True:
+            try:
+                victim = _agent_pid(run.proc.pid, 2)
+                break
+            except AssertionError:
+                assert time.monotonic() < deadline, "agent 2 was never started"
+                time.sleep(0.005)
+        os.kill(victim, signal.SIGKILL)
+        run.wait_for("status:", 150)
+        rc = run.proc.wait(30)
+        rest = run.proc.stdout.read()
+    finally:
+        run.close()
+    out = "\n".join(run.lines) + rest
+    assert "warning: agent-2 exited (-9) while starting; the team starts without it" in out
+    log = (tmp_path / "run" / "logs" / "coordinator.log").read_text()
+    assert "START without agent-2: not here 3 s after the coordinator started" in log
+    assert "STAGE 1.1 reason=start members=1,3 " in log
+    assert "status: complete" in run.lines and rc == 0, run.lines[-20:]
+    assert "Traceback" not in out and "exited unexpectedly" not in out

@@ -121,6 +121,34 @@ def test_an_unexpected_world_robot_does_not_hold_stage_one_back_but_joins_it(wor
     assert [m.robot for m in ns.input.members] == [1, 2, 3]
 
 
+def test_a_robot_that_never_comes_holds_stage_one_only_for_the_start_wait(world):
+    """An agent that died while starting must not hold the team forever: after the start
+    wait the first stage forms with the robots that are here (the absent one, posed by
+    worldsim, is a body), and it joins with a stage of its own when it comes."""
+    s = CoordinatorState(world, "t", 3, start_wait=5.0, now=100.0)
+    s.on_worldsim(True, 100.0)
+    for r in (1, 2, 3):
+        s.on_pose(pose(r), 100.0, r)
+    assert s.on_join("1", 100.0) == [] and s.on_join("3", 100.0) == []
+    assert s.on_tick(104.9) == [] and s.missing_at_start == ()
+    (ns,) = stages(s.on_tick(105.0))
+    assert ns.reason == "start" and [m.robot for m in ns.input.members] == [1, 3]
+    assert [b.robot for b in ns.input.bodies] == [2] and s.missing_at_start == (2,)
+    (nj,) = stages(s.on_join("2", 130.0))
+    assert nj.reason == "join" and [m.robot for m in nj.input.members] == [1, 2, 3]
+    assert nj.input.bodies == ()
+
+
+def test_the_start_wait_never_forms_a_stage_without_members(world):
+    s = CoordinatorState(world, "t", 2, start_wait=1.0, now=0.0)
+    s.on_worldsim(True, 0.0)
+    s.on_pose(pose(1), 0.0, 1)  # posed, but its agent is not here
+    assert s.on_tick(50.0) == []
+    s.on_join("2", 50.0)
+    (ns,) = stages(s.on_pose(pose(2), 50.1, 2))
+    assert [m.robot for m in ns.input.members] == [2] and s.missing_at_start == (1,)
+
+
 # ---- events -----------------------------------------------------------------
 
 def test_first_finisher_wins_and_late_duplicate_future_foreign_events_are_counted(world):
