@@ -266,10 +266,13 @@ class Coordinator:
             return None
 
     def _query_agent(self, ident: str, now: float) -> None:
-        """After a restart, ask a joining agent for its state before the first stage forms."""
+        """Ask a joining agent for its state before the first stage forms: after a restart
+        for its visited set, and on any start for the stage it holds (a coordinator that
+        lost its log, with a pose source that sees no commands, e.g. the pose bridge of
+        real robots, learns the team's epoch only from the agents)."""
         from zenoh.handlers import FifoChannel
 
-        if not (self.state.restart and self.state.current is None and ident.isdigit()):
+        if not (self.state.current is None and ident.isdigit()):
             return
         r = int(ident)
         if r not in self.state.world_ids or r in self._queried:
@@ -367,6 +370,7 @@ class Coordinator:
                                           "visited": [v for v in visited if isinstance(v, str)]}
         e, n = d.get("epoch"), d.get("stage")
         if _count(e) and _count(n) and self.state.adopt_epoch(e, n):
+            self.restart = True
             self.out(f"EPOCH {self.state.epoch}: agent {r} holds stage {e}.{n}, "
                      f"which the stage log does not have")
         self._claims[r] = self.run_info.agent_replies[r]["visited"]

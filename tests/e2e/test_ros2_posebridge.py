@@ -56,9 +56,9 @@ def _world_state(session, ring: Keyring, team: str) -> dict:
     return {}
 
 
-def _team_run(d, restart_after: int | None = None) -> dict:
+def _team_run(d, restart_after: int | None = None, lose_log: bool = False) -> dict:
     """One run; with `restart_after`, the coordinator is SIGKILLed once stage 1.<n> is out
-    and started again on the same stage log."""
+    and started again on the same stage log (`lose_log`: on none, the log deleted)."""
     team = f"pb{uuid.uuid4().hex[:8]}"
     kdir = d / "keys"
     write_key_files(TeamKeys.fresh(team, ROBOTS), kdir)
@@ -101,6 +101,8 @@ def _team_run(d, restart_after: int | None = None) -> dict:
                 co.wait_line(lambda s: s.startswith(f"STAGE 1.{restart_after} "), 120)
                 co.signal(signal.SIGKILL)
                 co.proc.wait(10)
+                if lose_log:
+                    (d / "stages.log").unlink()
                 co = sup.start("coordinator.2", coordinator)
             end = co.wait_line(lambda s: s.startswith("END "), 240)
             world = _world_state(obs, ring, team)
@@ -177,3 +179,19 @@ def test_a_restarted_coordinator_recovers_from_the_bridges_world_state(tmp_path)
     assert not [k for k in s["drops"] if k.startswith(("auth", "world_state", "visited_"))]
     assert {k: c for k, c in run["codes"].items() if k != "coordinator"} == dict.fromkeys(
         ["coordinator.2", "posebridge", "robots", "agent-1", "agent-2", "agent-3"], 0)
+
+
+@pytest.mark.timeout(300)
+def test_a_coordinator_that_lost_its_log_learns_the_teams_stage_from_the_agents(tmp_path):
+    """The bridge sees no commands (its world state says stage 0.0), so only the agents
+    can tell a coordinator without its log which stage the team holds: it asks them as
+    they join, continues above it and completes (before: it restarted at 1.1, below every
+    agent's stage, and the team stood still for ever)."""
+    run = _team_run(tmp_path, restart_after=3, lose_log=True)
+    s, again = run["summary"], run["logs"]["coordinator.2"]
+    print(f"\n{run['end']}; coordinator drops {s['drops']}")
+    assert re.search(r"^EPOCH 2: agent \d holds stage 1\.\d+, which the stage log does not "
+                     r"have$", again, re.M), again
+    assert re.search(r"^STAGE 2\.\d+ reason=restart ", again, re.M), again
+    assert run["end"].startswith("END status=complete") and len(s["visited"]) == 12
+    assert s["disagreements"] == [] and s["epoch"] == 2
