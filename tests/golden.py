@@ -65,7 +65,7 @@ class _Recorder(Planner):
 
 
 def dist_digest(planner: Planner) -> str:
-    d = planner.model().dist
+    d = planner.model().dist_array  # the pure-Python table's rows, as recorded (int64)
     return hashlib.sha256(str(d.dtype).encode() + d.tobytes()).hexdigest()[:16]
 
 

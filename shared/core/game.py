@@ -80,7 +80,7 @@ class StageGame:
         self.reward = model.world.params.reward
         self.R = q(self.reward)
         results = sorted({model.result(v, a) for v in self.vertices for a in model.actions(v)})
-        dmin = dict(zip(results, model.dmin(unexplored, results).tolist()))
+        dmin = dict(zip(results, model.dmin(unexplored, results)))
         options: list[tuple[Option, ...]] = []
         bans = tuple(banned) or (-1,) * len(self.vertices)
         for v, p, ban in zip(self.vertices, self.positions, bans):

@@ -2,8 +2,10 @@
 
 Vertices are indices 0..V-1: sectors in file order, then doors in file order. Weights
 are quantised (`shared.core.quant.q`) so every path cost is an exact integer. A `Model` is
-built for one world and one set of door beliefs; the all-pairs min-cost table is
-computed once when the model is built.
+built for one world and one set of door beliefs; its all-pairs min-cost table
+(`PathTable`) is computed row by row, each row once, when it is first read. Pure Python:
+an agent imports no numpy (issue 18); `Model.dist_array` is the same table as a numpy
+array for the planners that work on arrays (it imports numpy when first read).
 """
 
 from __future__ import annotations
@@ -11,19 +13,114 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from functools import cached_property
-
-import numpy as np
+from heapq import heappop, heappush
 
 from shared.core.actions import FD, GT, TD, WAIT, Action
 from shared.core.quant import q
 from shared.core.world import Point, World, shared_wall
 
-__all__ = ["Model", "ENERGY_MODES", "INF", "TRIES"]
+__all__ = ["Model", "PathTable", "ENERGY_MODES", "INF", "TRIES"]
 
 ENERGY_MODES = ("physical", "graph")
 INF = -1  # marks "no path" in integer path tables
-_FAR = np.int64(1 << 61)  # "no path yet" in Floyd-Warshall: two of them still fit int64
 TRIES = 3  # an edge on which this many actions timed out is left out of the graph
+
+
+class PathTable:
+    """The all-pairs min-cost table of a weighted digraph: `t[i, j]` is the cost of a
+    min-cost path from i to j (an exact int; 0 on the diagonal, INF where there is none),
+    `t.row(i)` (or `t[i]`) all of row i as a tuple. Read-only.
+
+    Row i is computed the first time it is read, and kept: a stage reads the rows of its
+    robots' vertices and their neighbours, not all of them. Integer weights >= 0, so every
+    sum is exact and any way of taking the minimum gives the same table (tests check it
+    against the numpy Floyd-Warshall it was before, and scipy's Dijkstra). How: vertices
+    with at most two edges in and two out, no two of them adjacent (a model's doors), are
+    left out of the search: a path through one is an edge of the others, Dijkstra runs
+    over the others, a left-out vertex's column is its cheapest in-edge from a row's
+    ends and its row the cheapest out-edge onto its successors' rows."""
+
+    __slots__ = ("n", "_hub", "_succ", "_into", "_out", "_rows")
+
+    def __init__(self, n: int, weights: dict[tuple[int, int], int]):
+        succ: list[dict[int, int]] = [{} for _ in range(n)]
+        pred: list[dict[int, int]] = [{} for _ in range(n)]
+        for (i, j), w in weights.items():
+            if i != j:
+                succ[i][j] = pred[j][i] = w
+        hub = [True] * n
+        for v in reversed(range(n)):  # doors come last in a model
+            if (len(succ[v]) <= 2 and len(pred[v]) <= 2
+                    and all(hub[u] for u in (*succ[v], *pred[v]))):
+                hub[v] = False
+        red: list[dict[int, int]] = [{w: x for w, x in succ[u].items() if hub[w]} if hub[u]
+                                     else {} for u in range(n)]
+        for v in range(n):
+            if not hub[v]:
+                for u, a in pred[v].items():
+                    for w, b in succ[v].items():
+                        if u != w and (w not in red[u] or a + b < red[u][w]):
+                            red[u][w] = a + b
+        self.n = n
+        self._hub = tuple(hub)
+        self._succ = tuple(tuple(sorted(r.items())) for r in red)
+        self._into = tuple((v, tuple(sorted(pred[v].items()))) for v in range(n) if not hub[v])
+        self._out = tuple(() if hub[v] else tuple(sorted(succ[v].items())) for v in range(n))
+        self._rows: list[tuple[int, ...] | None] = [None] * n
+
+    def __len__(self) -> int:
+        return self.n
+
+    def __getitem__(self, ij):
+        if isinstance(ij, tuple):
+            i, j = ij
+            return (self._rows[i] or self.row(i))[j]
+        return self.row(ij)
+
+    def row(self, i: int) -> tuple[int, ...]:
+        """Row i: the cost from i to every vertex."""
+        r = self._rows[i]
+        if r is None:
+            i = range(self.n)[i]
+            r = self._rows[i] = self._from_hub(i) if self._hub[i] else self._from_leaf(i)
+        return r
+
+    def rows(self) -> tuple[tuple[int, ...], ...]:
+        """Every row (the whole table)."""
+        return tuple(self.row(i) for i in range(self.n))
+
+    def _from_hub(self, src: int) -> tuple[int, ...]:
+        succ = self._succ
+        best = [INF] * self.n
+        best[src] = 0
+        heap = [(0, src)]
+        while heap:
+            d, u = heappop(heap)
+            if d > best[u]:
+                continue  # a stale entry: u was reached cheaper since
+            for v, w in succ[u]:
+                nd = d + w
+                b = best[v]
+                if b == INF or nd < b:
+                    best[v] = nd
+                    heappush(heap, (nd, v))
+        for v, into in self._into:  # a left-out vertex is entered from a hub
+            m = INF
+            for u, w in into:
+                d = best[u]
+                if d != INF and (m == INF or d + w < m):
+                    m = d + w
+            best[v] = m
+        return tuple(best)
+
+    def _from_leaf(self, src: int) -> tuple[int, ...]:
+        best = [INF] * self.n
+        for v, w in self._out[src]:  # a left-out vertex is left onto a hub
+            for t, d in enumerate(self.row(v)):
+                if d != INF and (best[t] == INF or w + d < best[t]):
+                    best[t] = w + d
+        best[src] = 0
+        return tuple(best)
 
 
 @dataclass(frozen=True, slots=True)
@@ -117,37 +214,33 @@ class Model:
     # ---- min-cost paths -----------------------------------------------------
 
     @cached_property
-    def dist(self) -> np.ndarray:
-        """All-pairs min-cost table (int64 nano-units, INF where no path).
+    def dist(self) -> PathTable:
+        """All-pairs min-cost table (int nano-units, INF where no path): `dist[i, j]`."""
+        return PathTable(self.n, {e: x.weight for e, x in self.edges.items()})
 
-        Floyd-Warshall in int64 (no scipy in an agent: issue 18): the weights are exact
-        integers, so the table equals scipy's float64 Dijkstra bit for bit (every sum
-        stays below 2**53; tests/unit/test_light.py checks it against scipy)."""
-        n = self.n
-        d = np.full((n, n), _FAR, dtype=np.int64)
-        np.fill_diagonal(d, 0)
-        for (i, j), e in self.edges.items():
-            if i != j:
-                d[i, j] = min(int(d[i, j]), e.weight)
-        for k in range(n):
-            np.minimum(d, d[:, k, None] + d[None, k, :], out=d)
-        d[d >= _FAR] = INF
-        return d
+    @cached_property
+    def dist_array(self):
+        """`dist` as an (n, n) int64 numpy array, for the planners that work on arrays
+        (baselines; imports numpy, which an agent running `game` never does)."""
+        import numpy as np
 
-    def dmin(self, unexplored: frozenset[int], rows=None) -> np.ndarray:
+        return np.array(self.dist.rows(), dtype=np.int64).reshape(self.n, self.n)
+
+    def dmin(self, unexplored: frozenset[int], rows=None) -> tuple[int, ...]:
         """D_min (eq. 11): cost to the nearest unexplored goal sector, for every vertex
         (or for the vertices in `rows`, in that order).
 
         0 for a vertex in `unexplored`; INF where none is reachable (or none is left).
         """
-        n = self.n if rows is None else len(rows)
+        rows = range(self.n) if rows is None else rows
         if not unexplored:
-            return np.zeros(n, dtype=np.int64)
+            return (0,) * len(rows)
         cols = sorted(unexplored)
-        sub = self.dist[:, cols] if rows is None else self.dist[np.ix_(list(rows), cols)]
-        big = np.iinfo(np.int64).max
-        m = np.where(sub == INF, big, sub).min(axis=1)
-        return np.where(m == big, INF, m)
+        out = []
+        for v in rows:
+            r = self.dist.row(v)
+            out.append(min((r[u] for u in cols if r[u] != INF), default=INF))
+        return tuple(out)
 
     def first_step(self, src: int, dst: int) -> int | None:
         """The first vertex after src on the min-cost path to dst, lowest index on ties."""

@@ -9,7 +9,7 @@ from scipy.optimize import linear_sum_assignment
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
-from shared.core.model import INF, Model
+from shared.core.model import INF, Model, PathTable
 from shared.core.solvers import min_assignment
 from shared.core.worldgen import generate
 from tests.imports import modules_after
@@ -35,27 +35,20 @@ def _scipy_table(n, edges):
     return np.where(np.isinf(d), INF, d).astype(np.int64)
 
 
-class _Edge:
-    def __init__(self, w):
-        self.weight = w
-
-
 @settings(max_examples=200, deadline=None)
 @given(_graphs())
 def test_all_pairs_table_equals_scipy_dijkstra(g):
     n, edges = g
-    m = Model.__new__(Model)  # the table only needs n and edges
-    m.n, m.edges = n, {e: _Edge(w) for e, w in edges.items()}
-    got = Model.dist.func(m)
-    assert got.dtype == np.int64
-    assert np.array_equal(got, _scipy_table(n, edges))
+    got = PathTable(n, edges).rows()
+    assert all(type(x) is int for r in got for x in r)
+    assert np.array_equal(np.array(got, dtype=np.int64).reshape(n, n), _scipy_table(n, edges))
 
 
 def test_all_pairs_table_of_generated_offices_equals_scipy():
     for rooms, seed in ((6, 1), (20, 2), (40, 1)):
         m = Model(generate(rooms=rooms, seed=seed, robots=3))
         edges = {e: x.weight for e, x in m.edges.items()}
-        assert np.array_equal(m.dist, _scipy_table(m.n, edges))
+        assert np.array_equal(m.dist_array, _scipy_table(m.n, edges))
 
 
 @st.composite

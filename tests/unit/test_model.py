@@ -114,7 +114,7 @@ def test_dmin_is_the_cost_to_the_nearest_unexplored_sector():
     assert d[v("s6")] == M.weight(v("s6"), v("s5"))
     for x in range(M.n):
         assert d[x] == min(M.dist[x, u] for u in unexplored)
-    assert (M.dmin(frozenset()) == 0).all()
+    assert M.dmin(frozenset()) == (0,) * M.n
 
 
 def test_dmin_is_inf_where_no_unexplored_sector_is_reachable():

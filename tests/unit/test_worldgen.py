@@ -29,7 +29,7 @@ def test_about_1000_vertices():
     assert 850 <= vertex_count(w) <= 1150
     parse_world(json.dumps(to_json(w)), "big")
     d = Model(w).dist
-    assert (d[0] != INF).all()  # one connected office
+    assert INF not in d.row(0)  # one connected office
 
 
 def test_same_seed_same_world_other_seed_other_world():

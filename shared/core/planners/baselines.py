@@ -23,7 +23,7 @@ _BIG = np.iinfo(np.int64).max // 4
 
 def _table(m: Model, verts: list[int], unexplored: frozenset[int]) -> tuple[list[int], np.ndarray]:
     cols = sorted(unexplored)
-    d = m.dist[np.ix_(list(verts), cols)].astype(np.int64)
+    d = m.dist_array[np.ix_(list(verts), cols)]
     d = np.where(d == INF, _BIG, d)
     return cols, d
 

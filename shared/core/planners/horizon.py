@@ -86,7 +86,7 @@ def timed_game(game: StageGame, penalty: int = WAIT_PENALTY) -> StageGame:
     and without the moves that neither enter an unexplored goal sector nor lower the
     robot's D_min (the progress rule)."""
     g = copy.copy(game)
-    dcur = game.model.dmin(game.unexplored, game.vertices).tolist()
+    dcur = game.model.dmin(game.unexplored, game.vertices)
     g.options = tuple(_timed(row, penalty, d) for row, d in zip(game.options, dcur))
     # the solvers' per-option tuples (built once by StageGame) must follow the options
     g.cost_of = tuple(tuple(o.energy + o.dist for o in row) for row in g.options)
@@ -132,7 +132,7 @@ class Lookahead:
         if o is None:
             o = StageGame(self.m, [v], [p], unexplored, self.energy).options[0]
             if self.penalty:
-                o = _timed(o, self.penalty, int(self.m.dmin(unexplored, [v])[0]))
+                o = _timed(o, self.penalty, self.m.dmin(unexplored, [v])[0])
             self._opts[key] = o
         return o
 

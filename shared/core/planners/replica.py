@@ -12,8 +12,6 @@ from __future__ import annotations
 
 from collections import OrderedDict
 
-import numpy as np
-
 from shared.core.actions import WAIT, Action
 from shared.core.contention import edge_failures, share_doors
 from shared.core.game import StageGame
@@ -99,8 +97,7 @@ class Planner:
         m, game, unexplored = self.game(stage)
         robots = tuple(x.robot for x in stage.members)
         verts = tuple(m.index[x.vertex] for x in stage.members)
-        reachable = bool(unexplored) and bool(
-            (m.dist[np.ix_(verts, sorted(unexplored))] != INF).any())
+        reachable = any(m.dist[v, u] != INF for v in verts for u in unexplored)
         if not reachable or game is None:
             status = DONE if not unexplored else UNREACHABLE
             acts = tuple(WAIT for _ in robots)
@@ -123,8 +120,8 @@ class Planner:
 
     def _stall_break(self, m: Model, verts, unexplored: frozenset[int]) -> tuple[Action, ...]:
         """The robot nearest an unexplored goal sector takes the first step of its path."""
-        dmin = m.dmin(unexplored)
-        best = min((int(dmin[v]), i) for i, v in enumerate(verts) if dmin[v] not in (INF, 0))
+        dmin = m.dmin(unexplored, verts)
+        best = min((d, i) for i, d in enumerate(dmin) if d not in (INF, 0))
         i = best[1]
         v = verts[i]
         u = min(x for x in unexplored if m.dist[v, x] == best[0])
