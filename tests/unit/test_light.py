@@ -83,7 +83,7 @@ def test_agent_imports_no_scipy_until_a_planner_needs_it():
     assert not mods & {"scipy", "networkx", "matplotlib", "pandas"}
 
 
-def test_planning_a_stage_with_the_default_planner_imports_no_scipy():
+def test_planning_a_stage_with_the_default_planner_imports_no_numpy():
     mods = _imported(
         "from shared.core.logsim import simulate\n"
         "from shared.core.planners import Planner\n"
@@ -91,6 +91,18 @@ def test_planning_a_stage_with_the_default_planner_imports_no_scipy():
         "w = generate(rooms=20, seed=3, robots=8)\n"
         "r = simulate(w, 'event', Planner(w, bodies=True))\n"
         "assert r.status == 'complete', r.status\n")
+    assert not mods & {"numpy", "scipy", "networkx", "matplotlib", "pandas"}
+
+
+def test_the_other_planners_import_numpy_only_when_a_stage_names_them():
+    mods = _imported(
+        "from shared.core.logsim import simulate\n"
+        "from shared.core.worldfile import load_world\n"
+        "import sys\n"
+        "w = load_world('paper-office')\n"
+        "simulate(w, 'event', 'game', max_stages=3)\n"
+        "assert 'numpy' not in sys.modules\n"
+        "simulate(w, 'event', 'greedy', max_stages=3)\n")
     assert "numpy" in mods and "scipy" not in mods
 
 

@@ -26,20 +26,43 @@ The `game` field of the stage input ("team"/"selfish") applies to the `game` pla
 
 from __future__ import annotations
 
-from shared.core.planners import baselines, game, horizon, optimal, route
+import importlib
+from collections.abc import Iterator, Mapping
+
 from shared.core.planners.base import PlannerFn
 
 __all__ = ["PLANNERS", "REGISTRY", "parse_planner", "canonical", "resolve"]
 
-REGISTRY: dict[str, PlannerFn] = {
-    "game": game.plan,
-    "game-time": horizon.plan_game_time,
-    "uncoordinated": baselines.plan_uncoordinated,
-    "greedy": baselines.plan_greedy,
-    "lookahead": horizon.plan_lookahead,
-    "optimal": optimal.plan_optimal,
-    "route": route.plan_route,
+# planner name -> (its module, its function); whole names, so tests/unit/test_architecture
+# sees these imports
+_WHERE: dict[str, tuple[str, str]] = {
+    "game": ("shared.core.planners.game", "plan"),
+    "game-time": ("shared.core.planners.horizon", "plan_game_time"),
+    "uncoordinated": ("shared.core.planners.baselines", "plan_uncoordinated"),
+    "greedy": ("shared.core.planners.baselines", "plan_greedy"),
+    "lookahead": ("shared.core.planners.horizon", "plan_lookahead"),
+    "optimal": ("shared.core.planners.optimal", "plan_optimal"),
+    "route": ("shared.core.planners.route", "plan_route"),
 }
+
+
+class _Registry(Mapping[str, PlannerFn]):
+    """Planner name -> function. A planner's module is imported the first time a stage
+    names it: `game-time`, `lookahead`, `greedy`, `uncoordinated` and `route` use numpy,
+    which an agent running `game` (or `optimal`) never loads."""
+
+    def __getitem__(self, name: str) -> PlannerFn:
+        mod, fn = _WHERE[name]
+        return getattr(importlib.import_module(mod), fn)
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(_WHERE)
+
+    def __len__(self) -> int:
+        return len(_WHERE)
+
+
+REGISTRY: Mapping[str, PlannerFn] = _Registry()
 PLANNERS = tuple(REGISTRY)
 DEFAULT_HORIZON = 2
 MAX_HORIZON = 4
