@@ -33,8 +33,6 @@ import math
 from dataclasses import dataclass
 from typing import Sequence
 
-import numpy as np
-
 from agent.behaviours import (N_RAYS, PROFILES, RAY_ANGLES, Profile, Situation, arbitrate,
                               heading_error, turning_phase)
 from shared.core.actions import FD, GT, TD, WAIT, Action
@@ -83,115 +81,292 @@ class Command:
 
 
 # ---- map geometry -------------------------------------------------------------
+#
+# Pure Python (no numpy in an agent: issue 18). Every distance and ray below is the same
+# sequence of IEEE float64 operations the numpy broadcasts these replaced performed, so it
+# returns the same floats bit for bit (tests/unit/test_numpy_free.py checks it against
+# those, kept in tests/numpy_reference.py); hypot is libm's through abs(complex), as
+# numpy's np.hypot is. The searches are pruned where a pruned test provably cannot change
+# the answer.
 
-def map_walls(world: World) -> np.ndarray:
-    """The known walls, (M, 2, 2): the same segments physics builds (`wall_segments`)."""
-    return np.array(wall_segments(world), dtype=np.float64).reshape(-1, 2, 2)
-
-
-def _pt_seg(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Distance from points p to segments ab (broadcasting over leading axes)."""
-    ab = b - a
-    ap = p - a
-    l2 = np.sum(ab * ab, axis=-1)
-    t = np.clip(np.sum(ap * ab, axis=-1) / np.where(l2 > 0.0, l2, 1.0), 0.0, 1.0)
-    d = ap - t[..., None] * ab
-    return np.sqrt(np.sum(d * d, axis=-1))
+Segment = tuple[tuple[float, float], tuple[float, float]]
 
 
-def _cross(o: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    return (a[..., 0] - o[..., 0]) * (b[..., 1] - o[..., 1]) - (a[..., 1] - o[..., 1]) * (
-        b[..., 0] - o[..., 0])
+def map_walls(world: World) -> tuple[Segment, ...]:
+    """The known walls: the same segments physics builds (`wall_segments`)."""
+    return tuple(((float(a[0]), float(a[1])), (float(b[0]), float(b[1])))
+                 for a, b in wall_segments(world))
 
 
-def seg_dist(a: np.ndarray, b: np.ndarray, c: np.ndarray, d: np.ndarray) -> np.ndarray:
-    """Distance between segments ab and cd (broadcasting), 0 where they cross."""
-    m = np.minimum(np.minimum(_pt_seg(a, c, d), _pt_seg(b, c, d)),
-                   np.minimum(_pt_seg(c, a, b), _pt_seg(d, a, b)))
-    cross = (_cross(c, d, a) * _cross(c, d, b) < 0.0) & (_cross(a, b, c) * _cross(a, b, d) < 0.0)
-    return np.where(cross, 0.0, m)
+def _pt_seg(px: float, py: float, ax: float, ay: float, bx: float, by: float) -> float:
+    """Distance from point p to segment ab."""
+    abx, aby = bx - ax, by - ay
+    apx, apy = px - ax, py - ay
+    l2 = abx * abx + aby * aby
+    t = (apx * abx + apy * aby) / (l2 if l2 > 0.0 else 1.0)
+    t = 0.0 if t < 0.0 else (1.0 if t > 1.0 else t)
+    dx, dy = apx - t * abx, apy - t * aby
+    return math.sqrt(dx * dx + dy * dy)
+
+
+def _cross(ox: float, oy: float, ax: float, ay: float, bx: float, by: float) -> float:
+    return (ax - ox) * (by - oy) - (ay - oy) * (bx - ox)
+
+
+def _crossing(ax, ay, bx, by, cx, cy, dx, dy) -> bool:
+    """Whether segments ab and cd properly cross."""
+    return (_cross(cx, cy, dx, dy, ax, ay) * _cross(cx, cy, dx, dy, bx, by) < 0.0
+            and _cross(ax, ay, bx, by, cx, cy) * _cross(ax, ay, bx, by, dx, dy) < 0.0)
+
+
+def seg_dist(a, b, c, d) -> float:
+    """Distance between segments ab and cd, 0 where they cross."""
+    (ax, ay), (bx, by), (cx, cy), (dx, dy) = a, b, c, d
+    if _crossing(ax, ay, bx, by, cx, cy, dx, dy):
+        return 0.0
+    return min(min(_pt_seg(ax, ay, cx, cy, dx, dy), _pt_seg(bx, by, cx, cy, dx, dy)),
+               min(_pt_seg(cx, cy, ax, ay, bx, by), _pt_seg(dx, dy, ax, ay, bx, by)))
 
 
 @dataclass(frozen=True, slots=True)
 class _Obstacles:
     """Segments (discs are zero-length segments) and the clearance each must be kept."""
 
-    a: np.ndarray  # (M, 2)
-    b: np.ndarray  # (M, 2)
-    clear: np.ndarray  # (M,)
+    a: tuple[tuple[float, float], ...]
+    b: tuple[tuple[float, float], ...]
+    clear: tuple[float, ...]
 
 
-def plan_path(p, g, obs: _Obstacles, candidates: np.ndarray) -> tuple[tuple[float, float], ...]:
+@dataclass(frozen=True, slots=True)
+class _Candidates:
+    """Waypoint candidates in their order: each lattice row by row (x fastest), then
+    the extra points (a door's centre line)."""
+
+    grids: tuple[tuple[tuple[float, ...], tuple[float, ...]], ...]  # (xs, ys) per rect
+    extra: tuple[tuple[float, float], ...] = ()
+
+    def __len__(self) -> int:
+        return sum(len(xs) * len(ys) for xs, ys in self.grids) + len(self.extra)
+
+    def points(self):
+        for xs, ys in self.grids:
+            for y in ys:
+                for x in xs:
+                    yield x, y
+        yield from self.extra
+
+    def costs(self, px: float, py: float, gx: float, gy: float) -> list[float]:
+        """Per candidate c, in order: |c - p| + |g - c| (the length of the path via c).
+        abs(complex) is libm's hypot, the one np.hypot calls (math.hypot rounds otherwise)."""
+        out: list[float] = []
+        for xs, ys in self.grids:
+            for y in ys:
+                ap, ag = y - py, gy - y
+                out += [abs(complex(x - px, ap)) + abs(complex(gx - x, ag)) for x in xs]
+        out += [abs(complex(x - px, y - py)) + abs(complex(gx - x, gy - y))
+                for x, y in self.extra]
+        return out
+
+    def point(self, i: int) -> tuple[float, float]:
+        for xs, ys in self.grids:
+            k = len(xs) * len(ys)
+            if i < k:
+                return xs[i % len(xs)], ys[i // len(xs)]
+            i -= k
+        return self.extra[i]
+
+
+_BOX = 1e-9  # m: a bounding-box gap this much beyond a clearance keeps it, rounding aside
+
+
+class _Leg:
+    """One leg's clearance tests against the obstacles, failing ones first."""
+
+    def __init__(self, obs: _Obstacles, req: list[float]):
+        # a clearance <= 0 always holds (a distance is >= 0): those obstacles are left out
+        self.tests = [(a[0], a[1], b[0], b[1], min(a[0], b[0]), max(a[0], b[0]),
+                       min(a[1], b[1]), max(a[1], b[1]), _kind(a, b), r)
+                      for a, b, r in zip(obs.a, obs.b, req) if r > 0.0]
+
+    def clear(self, px: float, py: float, qx: float, qy: float, skip_p: bool = False,
+              skip_q: bool = False) -> bool:
+        """Whether seg_dist(pq, obstacle) >= its clearance r for every obstacle.
+
+        skip_p / skip_q: p's (q's) own distance from every obstacle is above its r
+        (the clearances were derived from it). Exact shortcuts: a disc never crosses a
+        leg; boxes more than r + _BOX apart put every distance above r, and an
+        axis-aligned wall's crossing test is exact in sign, so it never crosses a leg
+        whose box is apart from it. A failing obstacle moves to the front."""
+        lox, hix = (px, qx) if px <= qx else (qx, px)
+        loy, hiy = (py, qy) if py <= qy else (qy, py)
+        tests = self.tests
+        for k, (ax, ay, bx, by, ox0, ox1, oy0, oy1, kind, r) in enumerate(tests):
+            if kind == _OBLIQUE and _crossing(px, py, qx, qy, ax, ay, bx, by):
+                ok = False
+            elif (ox0 - hix > r + _BOX or lox - ox1 > r + _BOX
+                  or oy0 - hiy > r + _BOX or loy - oy1 > r + _BOX):
+                continue
+            elif kind == _AXIS and _crossing(px, py, qx, qy, ax, ay, bx, by):
+                ok = False
+            else:
+                ok = ((skip_p or _pt_seg(px, py, ax, ay, bx, by) >= r)
+                      and (skip_q or _pt_seg(qx, qy, ax, ay, bx, by) >= r)
+                      and _pt_seg(ax, ay, px, py, qx, qy) >= r
+                      and (kind == _DISC or _pt_seg(bx, by, px, py, qx, qy) >= r))
+            if not ok:
+                if k:
+                    tests.insert(0, tests.pop(k))
+                return False
+        return True
+
+
+_DISC, _AXIS, _OBLIQUE = 0, 1, 2
+
+
+def _kind(a, b) -> int:
+    if a == b:
+        return _DISC
+    return _AXIS if a[0] == b[0] or a[1] == b[1] else _OBLIQUE
+
+
+def plan_path(p, g, obs: _Obstacles, candidates: _Candidates) -> tuple[tuple[float, float], ...]:
     """The planned path from p to g: (g,) when the straight line is clear, else the
-    shortest clear path through one candidate waypoint, else (g,) (reactive fallback).
+    shortest clear path through one candidate waypoint (the first candidate of least
+    length on ties), else (g,) (reactive fallback).
 
     A leg must keep each obstacle's clearance, or as much as its end at p or g already
-    has (a robot already close to something may leave it).
+    has (a robot already close to something may leave it). Candidates are tried in order
+    of path length, so the first clear one is the answer.
     """
-    P = np.asarray(p, dtype=np.float64)
-    G = np.asarray(g, dtype=np.float64)
-    gp = (float(G[0]), float(G[1]))
-    if obs.a.shape[0] == 0:
+    px, py, gx, gy = float(p[0]), float(p[1]), float(g[0]), float(g[1])
+    gp = (gx, gy)
+    if not obs.clear:
         return (gp,)
-    dp = _pt_seg(P[None, :], obs.a, obs.b)
-    dg = _pt_seg(G[None, :], obs.a, obs.b)
-    req_p = np.minimum(obs.clear, dp - 1e-3)
-    req_g = np.minimum(obs.clear, dg - 1e-3)
-    direct = seg_dist(P[None, :], G[None, :], obs.a, obs.b)
-    if np.all(direct >= np.minimum(req_p, req_g)):
+    req_p = [min(c, _pt_seg(px, py, a[0], a[1], b[0], b[1]) - 1e-3)
+             for a, b, c in zip(obs.a, obs.b, obs.clear)]
+    req_g = [min(c, _pt_seg(gx, gy, a[0], a[1], b[0], b[1]) - 1e-3)
+             for a, b, c in zip(obs.a, obs.b, obs.clear)]
+    if _Leg(obs, [min(rp, rg) for rp, rg in zip(req_p, req_g)]).clear(px, py, gx, gy, True, True):
         return (gp,)
-    if candidates.shape[0] == 0:
+    if not len(candidates):
         return (gp,)
-    ok1 = _all_rows(candidates, lambda C: seg_dist(P[None, None, :], C, obs.a[None],
-                                                   obs.b[None]) >= req_p[None])
-    cand = candidates[ok1]
-    if cand.shape[0] == 0:
-        return (gp,)
-    ok2 = _all_rows(cand, lambda C: seg_dist(C, G[None, None, :], obs.a[None],
-                                             obs.b[None]) >= req_g[None])
-    cand = cand[ok2]
-    if cand.shape[0] == 0:
-        return (gp,)
-    cost = np.hypot(*(cand - P).T) + np.hypot(*(G - cand).T)
-    w = cand[int(np.argmin(cost))]
-    return ((float(w[0]), float(w[1])), gp)
+    first, second = _Leg(obs, req_p), _Leg(obs, req_g)
+    cost = candidates.costs(px, py, gx, gy)
+    for i in sorted(range(len(cost)), key=cost.__getitem__):  # stable: lower index on ties
+        cx, cy = candidates.point(i)
+        if first.clear(px, py, cx, cy, skip_p=True) and second.clear(cx, cy, gx, gy, skip_q=True):
+            return ((cx, cy), gp)
+    return (gp,)
 
 
-_ROWS = 256  # candidates per block in _all_rows
-
-
-def _all_rows(cand: np.ndarray, test) -> np.ndarray:
-    """Per candidate (K, 2): whether `test` of its (k, 1, 2) block holds for every
-    obstacle. The same booleans as one (K, M) test, in blocks of _ROWS candidates, so
-    its (K, M, 2) temporaries (20 MiB for a room-sized lattice) never exist (issue 18)."""
-    return np.concatenate([np.all(test(cand[i:i + _ROWS, None, :]), axis=1)
-                           for i in range(0, cand.shape[0], _ROWS)])
-
-
-def _lattice(rects: Sequence[tuple[float, float, float, float]], inset: float) -> np.ndarray:
-    pts = []
+def _lattice(rects: Sequence[tuple[float, float, float, float]], inset: float) -> _Candidates:
+    grids = []
     for x0, y0, x1, y1 in rects:
-        xs = np.arange(math.ceil((x0 + inset) / _LATTICE), math.floor((x1 - inset) / _LATTICE) + 1)
-        ys = np.arange(math.ceil((y0 + inset) / _LATTICE), math.floor((y1 - inset) / _LATTICE) + 1)
-        if xs.size and ys.size:
-            gx, gy = np.meshgrid(xs * _LATTICE, ys * _LATTICE)
-            pts.append(np.stack([gx.ravel(), gy.ravel()], axis=1))
-    return np.concatenate(pts) if pts else np.zeros((0, 2))
+        xs = tuple(k * _LATTICE for k in range(math.ceil((x0 + inset) / _LATTICE),
+                                               math.floor((x1 - inset) / _LATTICE) + 1))
+        ys = tuple(k * _LATTICE for k in range(math.ceil((y0 + inset) / _LATTICE),
+                                               math.floor((y1 - inset) / _LATTICE) + 1))
+        if xs and ys:
+            grids.append((xs, ys))
+    return _Candidates(tuple(grids))
 
 
-def _raycast(x: float, y: float, th: float, walls: np.ndarray, reach: float) -> np.ndarray:
-    """Distance from (x, y) along each of the 8 rays to the first wall (inf if none)."""
-    ang = th + np.asarray(RAY_ANGLES)
-    dx, dy = np.cos(ang)[:, None], np.sin(ang)[:, None]
-    ax, ay = walls[:, 0, 0][None], walls[:, 0, 1][None]
-    ex, ey = (walls[:, 1, 0] - walls[:, 0, 0])[None], (walls[:, 1, 1] - walls[:, 0, 1])[None]
-    den = dx * ey - dy * ex
-    with np.errstate(divide="ignore", invalid="ignore"):
-        t = ((ax - x) * ey - (ay - y) * ex) / den
-        u = ((ax - x) * dy - (ay - y) * dx) / den
-    hit = (np.abs(den) > 1e-12) & (t >= 0.0) & (u >= -1e-9) & (u <= 1.0 + 1e-9) & (t <= reach)
-    t = np.where(hit, t, np.inf)
-    return t.min(axis=1)
+def _arange(start: float, stop: float, step: float) -> tuple[float, ...]:
+    """numpy.arange(start, stop, step) for floats: start, start + step, then start + i * delta
+    with delta = (start + step) - start, as numpy fills it."""
+    n = max(0, math.ceil((stop - start) / step))
+    if n <= 2:
+        return (start, start + step)[:n]
+    delta = (start + step) - start
+    return (start, start + step) + tuple(start + i * delta for i in range(2, n))
+
+
+_DOOR_LINE = _arange(-1.2, 1.2001, 0.05)  # offsets along a door's normal (candidates)
+
+
+class _Rays:
+    """The 8 rays of a control tick against the known walls: per ray the least t <= reach
+    at which (x, y) + t (cos a, sin a) meets a wall (inf if none), the hit test of the
+    numpy ray cast this replaced, in the same floats.
+
+    Pruned exactly: for a ray at least 1e-6 off both axes, the computed t of a hit on an
+    axis-aligned wall is at least the wall's distance from the ray's origin less
+    _MARGIN (the formula's rounding, for coordinates up to km). So per cell of 0.5 m the
+    axis-aligned walls are sorted by their distance from the cell, and a ray stops at
+    the first one whose distance less _MARGIN is beyond its nearest hit so far; walls
+    further than the reach are not in the cell at all. A ray nearer an axis is tested
+    against every wall, and so is every wall that is not axis-aligned."""
+
+    _CELL = 0.5  # m, a power of two: the cells' bounds are exact
+    _MARGIN = 1e-5  # m
+    _CACHE = 32  # cells kept (the robot moves 2.5 cm a tick)
+
+    def __init__(self, walls: Sequence[Segment], reach: float):
+        self.reach = reach
+        axis, other, self._box = [], [], []
+        for (ax, ay), (bx, by) in walls:
+            ex, ey = bx - ax, by - ay
+            if ex == 0.0 and ey == 0.0:
+                continue  # a zero-length wall is never hit (the determinant is 0)
+            if ex == 0.0 or ey == 0.0:
+                axis.append((ax, ay, ex, ey))
+                self._box.append((min(ax, bx), max(ax, bx), min(ay, by), max(ay, by)))
+            else:
+                other.append((-math.inf, ax, ay, ex, ey))
+        self._axis = tuple(axis)
+        self._other = tuple(other)
+        self._every = tuple((-math.inf,) + w for w in axis) + self._other
+        self._cells: dict[tuple[int, int], tuple] = {}
+
+    def _cell(self, key: tuple[int, int]) -> tuple:
+        c = self._CELL
+        x0, y0 = key[0] * c, key[1] * c
+        x1, y1 = x0 + c, y0 + c
+        near = []
+        for (lx, hx, ly, hy), w in zip(self._box, self._axis):
+            gx = max(0.0, lx - x1, x0 - hx)
+            gy = max(0.0, ly - y1, y0 - hy)
+            bound = math.sqrt(gx * gx + gy * gy) - self._MARGIN
+            if bound <= self.reach:
+                near.append((bound,) + w)
+        near.sort()
+        cell = tuple(near)
+        if len(self._cells) >= self._CACHE:
+            del self._cells[next(iter(self._cells))]
+        self._cells[key] = cell
+        return cell
+
+    def cast(self, x: float, y: float, th: float) -> tuple[float, ...]:
+        key = (math.floor(x / self._CELL), math.floor(y / self._CELL))
+        cell = self._cells.get(key) or self._cell(key)
+        reach, other, every = self.reach, self._other, self._every
+        out = []
+        for k in range(N_RAYS):
+            ang = th + RAY_ANGLES[k]
+            dx, dy = math.cos(ang), math.sin(ang)
+            if -1e-6 < dx < 1e-6 or -1e-6 < dy < 1e-6:
+                out.append(_first_hit(x, y, dx, dy, every, reach, math.inf))
+            else:
+                best = _first_hit(x, y, dx, dy, other, reach, math.inf) if other else math.inf
+                out.append(_first_hit(x, y, dx, dy, cell, reach, best))
+        return tuple(out)
+
+
+def _first_hit(x, y, dx, dy, walls, reach: float, best: float) -> float:
+    """min(best, the least t <= reach of a hit on `walls`), walls as (bound, ax, ay, ex,
+    ey) in order of bound: it stops at the first bound beyond the best hit."""
+    for bound, ax, ay, ex, ey in walls:
+        if bound > best:
+            break
+        den = dx * ey - dy * ex
+        if den > 1e-12 or den < -1e-12:
+            qx, qy = ax - x, ay - y
+            t = (qx * ey - qy * ex) / den
+            if 0.0 <= t <= reach and t < best:
+                u = (qx * dy - qy * dx) / den
+                if -1e-9 <= u <= 1.0 + 1e-9:
+                    best = t
+    return best
 
 
 # ---- the controller -----------------------------------------------------------
@@ -229,6 +404,7 @@ class Controller:
         world = model.world
         self.radius = world.params.robot_diameter / 2.0
         self.walls = map_walls(world)
+        self._rays = _Rays(self.walls, self.sensor_range + self.radius)
         self._doors = tuple(self._door_geom(model, j) for j in range(len(world.doors)))
         self._bodies: tuple[tuple[float, float], ...] = ()
         self._reset(None, WAIT, (0.0, 0.0, 0.0), 0.0)
@@ -265,9 +441,9 @@ class Controller:
     def expected_ranges(self, pose: tuple[float, float, float]) -> tuple[float, ...]:
         """The 8 readings (in this controller's range origin) the known walls alone give."""
         x, y, th = (float(pose[0]), float(pose[1]), float(pose[2]))
-        rim = _raycast(x, y, th, self.walls, self.sensor_range + self.radius) - self.radius
         off = self.radius if self.range_origin == "centre" else 0.0
-        return tuple(min(float(r), self.sensor_range) + off for r in rim)
+        return tuple(min(t - self.radius, self.sensor_range) + off
+                     for t in self._rays.cast(x, y, th))
 
     def step(self, t: float, pose: tuple[float, float, float], ranges: Sequence[float],
              vertex: int | None) -> Command:
@@ -420,30 +596,30 @@ class Controller:
         y0 = min(s.ymin for s in secs) - 1.0
         x1 = max(s.xmax for s in secs) + 1.0
         y1 = max(s.ymax for s in secs) + 1.0
-        w = self.walls
-        lo, hi = w.min(axis=1), w.max(axis=1)
-        near = (hi[:, 0] >= x0) & (lo[:, 0] <= x1) & (hi[:, 1] >= y0) & (lo[:, 1] <= y1)
-        wa, wb = w[near, 0, :], w[near, 1, :]
+        walls = [(a, b) for a, b in self.walls
+                 if max(a[0], b[0]) >= x0 and min(a[0], b[0]) <= x1
+                 and max(a[1], b[1]) >= y0 and min(a[1], b[1]) <= y1]
         near_doors = [d for d in self._doors if d is not own
                       and x0 <= d.c[0] <= x1 and y0 <= d.c[1] <= y1]
         bodies = [b for b in self._bodies if x0 <= b[0] <= x1 and y0 <= b[1] <= y1]
-        discs = np.array([d.c for d in near_doors] + bodies, dtype=np.float64).reshape(-1, 2)
-        rd = np.array([d.r + _DISC_MARGIN for d in near_doors]
-                      + [2 * self.radius + _BODY_MARGIN] * len(bodies), dtype=np.float64)
-        clear = np.concatenate([np.full(wa.shape[0], self.radius + _WALL_MARGIN), rd])
-        return _Obstacles(np.concatenate([wa, discs]), np.concatenate([wb, discs]), clear)
+        discs = [d.c for d in near_doors] + bodies
+        clear = ([self.radius + _WALL_MARGIN] * len(walls)
+                 + [d.r + _DISC_MARGIN for d in near_doors]
+                 + [2 * self.radius + _BODY_MARGIN] * len(bodies))
+        return _Obstacles(tuple(a for a, _ in walls) + tuple(discs),
+                          tuple(b for _, b in walls) + tuple(discs), tuple(clear))
 
-    def _candidates_for(self, vertex: int, a: Action) -> np.ndarray:
+    def _candidates_for(self, vertex: int, a: Action) -> _Candidates:
         secs = self._sectors_for(vertex, a)
         if a.op == FD:
             secs = [self.model.sectors[vertex]]
-        pts = [_lattice([(s.xmin, s.ymin, s.xmax, s.ymax) for s in secs], self.radius)]
+        pts = _lattice([(s.xmin, s.ymin, s.xmax, s.ymax) for s in secs], self.radius)
         d = self._door
-        if d is not None:  # the door's centre line, both sides
-            nx, ny = -d.along[1], d.along[0]
-            s = np.arange(-1.2, 1.2001, 0.05)
-            pts.append(np.stack([d.c[0] + s * nx, d.c[1] + s * ny], axis=1))
-        return np.concatenate(pts)
+        if d is None:
+            return pts
+        nx, ny = -d.along[1], d.along[0]  # the door's centre line, both sides
+        return _Candidates(pts.grids, tuple((d.c[0] + s * nx, d.c[1] + s * ny)
+                                            for s in _DOOR_LINE))
 
     def _plan(self, p) -> None:
         self._leg_start = (float(p[0]), float(p[1]))
@@ -466,10 +642,9 @@ class Controller:
 
     def _unexpected(self, x, y, th, rim) -> tuple[float, ...]:
         """The rim ranges the map does not explain (a reading short of the known walls)."""
-        expect = _raycast(x, y, th, self.walls, self.sensor_range + self.radius) - self.radius
-        cap = self.sensor_range - 1e-6
-        return tuple(r if (r < cap and r < e - _UNEXPECTED) else math.inf
-                     for r, e in zip(rim, expect.tolist()))
+        cap, radius = self.sensor_range - 1e-6, self.radius
+        return tuple(r if (r < cap and r < (t - radius) - _UNEXPECTED) else math.inf
+                     for r, t in zip(rim, self._rays.cast(x, y, th)))
 
     def _closed_door(self, x, y, th, rim, unexpected, prof: Profile) -> str:
         d = self._door

@@ -102,9 +102,9 @@ def test_goto_keeps_out_of_foreign_door_discs():
 
 def test_walls_have_door_gaps_and_open_links():
     walls = map_walls(WORLD)
-    hits = [w for w in walls.tolist() if w[0][1] == w[1][1] == 6.5 and w[0][0] < 9.2 < w[1][0]]
+    hits = [w for w in walls if w[0][1] == w[1][1] == 6.5 and w[0][0] < 9.2 < w[1][0]]
     assert hits == []  # the D3,4 gap
-    assert not any(w[0][0] == w[1][0] == 5.0 and w[0][1] < 1.0 < w[1][1] for w in walls.tolist())
+    assert not any(w[0][0] == w[1][0] == 5.0 and w[0][1] < 1.0 < w[1][1] for w in walls)
 
 
 # ---- arbitration --------------------------------------------------------------------

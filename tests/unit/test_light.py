@@ -1,7 +1,6 @@
 """Light agents (issue 18): the own routines that replace scipy in an agent return what
 scipy returns, and an agent's process does not import the heavy libraries."""
 
-
 import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -77,6 +76,9 @@ def _imported(code: str) -> set[str]:
     return {m.split(".")[0] for m in modules_after(code)}
 
 
+_HEAVY = {"numpy", "scipy", "networkx", "matplotlib", "pandas"}
+
+
 def test_agent_imports_no_scipy_until_a_planner_needs_it():
     mods = _imported("import shared.cli, shared.commands.agent, agent.node")
     assert "zenoh" in mods and "agent" in mods  # the check sees what was imported
@@ -91,7 +93,7 @@ def test_planning_a_stage_with_the_default_planner_imports_no_numpy():
         "w = generate(rooms=20, seed=3, robots=8)\n"
         "r = simulate(w, 'event', Planner(w, bodies=True))\n"
         "assert r.status == 'complete', r.status\n")
-    assert not mods & {"numpy", "scipy", "networkx", "matplotlib", "pandas"}
+    assert not mods & _HEAVY
 
 
 def test_the_other_planners_import_numpy_only_when_a_stage_names_them():
@@ -106,57 +108,16 @@ def test_the_other_planners_import_numpy_only_when_a_stage_names_them():
     assert "numpy" in mods and "scipy" not in mods
 
 
-def _plan_path_in_one_block(p, g, obs, candidates):
-    """agent.controller.plan_path as it was before its tests ran in blocks (issue 18)."""
-    from agent.controller import _pt_seg, seg_dist
-
-    P, G = np.asarray(p, dtype=np.float64), np.asarray(g, dtype=np.float64)
-    gp = (float(G[0]), float(G[1]))
-    if obs.a.shape[0] == 0:
-        return (gp,)
-    req_p = np.minimum(obs.clear, _pt_seg(P[None, :], obs.a, obs.b) - 1e-3)
-    req_g = np.minimum(obs.clear, _pt_seg(G[None, :], obs.a, obs.b) - 1e-3)
-    if np.all(seg_dist(P[None, :], G[None, :], obs.a, obs.b) >= np.minimum(req_p, req_g)):
-        return (gp,)
-    if candidates.shape[0] == 0:
-        return (gp,)
-    C = candidates[:, None, :]
-    cand = candidates[np.all(seg_dist(P[None, None, :], C, obs.a[None], obs.b[None])
-                             >= req_p[None], axis=1)]
-    if cand.shape[0] == 0:
-        return (gp,)
-    C = cand[:, None, :]
-    cand = cand[np.all(seg_dist(C, G[None, None, :], obs.a[None], obs.b[None]) >= req_g[None],
-                       axis=1)]
-    if cand.shape[0] == 0:
-        return (gp,)
-    cost = np.hypot(*(cand - P).T) + np.hypot(*(G - cand).T)
-    w = cand[int(np.argmin(cost))]
-    return ((float(w[0]), float(w[1])), gp)
-
-
-@settings(max_examples=60, deadline=None)
-@given(st.integers(0, 2**32 - 1), st.integers(0, 40), st.integers(0, 900))
-def test_plan_path_in_blocks_plans_the_same_path(seed, m, k):
-    from agent.controller import _Obstacles, plan_path
-
-    rng = np.random.default_rng(seed)
-    a = rng.uniform(0, 8, (m, 2))
-    b = a + rng.uniform(-1.5, 1.5, (m, 2)) * (rng.uniform(size=(m, 1)) < 0.7)  # some discs
-    obs = _Obstacles(a, b, rng.uniform(0.2, 0.6, m))
-    cand = rng.uniform(0, 8, (k, 2))
-    p, g = tuple(rng.uniform(0, 8, 2)), tuple(rng.uniform(0, 8, 2))
-    assert plan_path(p, g, obs, cand) == _plan_path_in_one_block(p, g, obs, cand)
-
-
 def test_plan_path_of_a_room_sized_lattice_needs_little_memory():
+    import random
     import tracemalloc
 
     from agent.controller import _lattice, _Obstacles, plan_path
 
-    rng = np.random.default_rng(1)
-    a = rng.uniform(0, 8, (80, 2))
-    obs = _Obstacles(a, a + rng.uniform(-1, 1, (80, 2)), np.full(80, 0.35))
+    rnd = random.Random(1)
+    a = [(rnd.uniform(0, 8), rnd.uniform(0, 6)) for _ in range(80)]
+    b = [(x + rnd.uniform(-1, 1), y + rnd.uniform(-1, 1)) for x, y in a]
+    obs = _Obstacles(tuple(a), tuple(b), (0.35,) * 80)
     cand = _lattice([(0, 0, 8, 6)], 0.3)
     tracemalloc.start()
     try:
@@ -164,5 +125,8 @@ def test_plan_path_of_a_room_sized_lattice_needs_little_memory():
         peak = tracemalloc.get_traced_memory()[1]
     finally:
         tracemalloc.stop()
-    assert got == _plan_path_in_one_block((0.5, 0.5), (7.5, 5.5), obs, cand)
-    assert cand.shape[0] > 4000 and peak < 4 * 2**20  # one block at a time (was 20 MiB)
+    from tests import numpy_reference as ref
+
+    assert got == ref.plan_path((0.5, 0.5), (7.5, 5.5), ref.Obstacles(
+        np.array(a), np.array(b), np.full(80, 0.35)), np.array(list(cand.points())))
+    assert len(cand) > 4000 and peak < 2**20  # (the numpy search in one block: 20 MiB)
