@@ -14,8 +14,7 @@ never pick one spot twice (lower ids choose first).
 from __future__ import annotations
 
 import math
-
-import numpy as np
+from heapq import heappop, heappush
 
 from shared.core.actions import Action
 from shared.core.model import Model
@@ -30,6 +29,8 @@ ROBOT_CLEAR = 0.2  # m kept between the rims of a parked robot and any other
 _SIDE = 0.08  # m kept between a parked robot's rim and its sector's sides
 _STEP = 0.1  # m, the candidate lattice
 _WALL_WEIGHT = 1.0  # m of drive a spot 1 m further from the walls costs
+_TILE = 8  # lattice points per side of a tile of the spot search
+_BOUND = 1e-5  # m taken off a tile's cost bound: far above the costs' rounding
 
 
 def park_spots(model: Model, stage: StageInput, actions: tuple[Action, ...],
@@ -71,41 +72,78 @@ def _doors(model: Model, v: int):
     return [d for d in model.doors if sid in d.sectors]
 
 
-def _clearance(model: Model, v: int, pts: np.ndarray, r: float, others) -> np.ndarray:
-    """Per point: how far it is inside every keep-out (>= 0 everywhere means clear)."""
-    sec = model.sectors[v]
-    x, y = pts[:, 0], pts[:, 1]
-    m = np.minimum.reduce([x - sec.xmin, sec.xmax - x, y - sec.ymin, sec.ymax - y]) - r - _SIDE
-    for d in _doors(model, v):
-        m = np.minimum(m, np.hypot(x - d.cx, y - d.cy) - d.radius - r - DOOR_CLEAR)
-    for w in _portals(model, v):
+def _inside(sec, x: float, y: float, r: float) -> bool:
+    """The sector's own keep-out: _SIDE from its sides."""
+    return min(x - sec.xmin, sec.xmax - x, y - sec.ymin, sec.ymax - y) - r - _SIDE >= 0.0
+
+
+def _keeps_out(doors, portals, x: float, y: float, r: float, others) -> bool:
+    """Whether (x, y) keeps clear of the sector's doors and open portals and of `others`
+    (abs(complex) is libm's hypot, as np.hypot; math.hypot rounds otherwise)."""
+    for d in doors:
+        if abs(complex(x - d.cx, y - d.cy)) - d.radius - r - DOOR_CLEAR < 0.0:
+            return False
+    for w in portals:
         along, across = (x, y) if w.axis == "h" else (y, x)
-        gap = np.hypot(np.clip(along, w.lo, w.hi) - along, across - w.at)
-        m = np.minimum(m, gap - r - PORTAL_CLEAR)
+        gap = abs(complex(min(max(along, w.lo), w.hi) - along, across - w.at))
+        if gap - r - PORTAL_CLEAR < 0.0:
+            return False
     for o in others:
-        m = np.minimum(m, np.hypot(x - o[0], y - o[1]) - 2 * r - ROBOT_CLEAR)
-    return m
+        if abs(complex(x - o[0], y - o[1])) - 2 * r - ROBOT_CLEAR < 0.0:
+            return False
+    return True
 
 
 def _clear(model: Model, v: int, p: Point, r: float, others) -> bool:
-    return bool(_clearance(model, v, np.array([[p[0], p[1]]]), r, others)[0] >= 0.0)
+    x, y = float(p[0]), float(p[1])
+    return (_inside(model.sectors[v], x, y, r)
+            and _keeps_out(_doors(model, v), _portals(model, v), x, y, r, others))
 
 
 def _choose(model: Model, v: int, p: Point, r: float, others) -> Point | None:
+    """The clear lattice point of least (cost in micrometres, x, y), the order of the
+    numpy grid this replaced.
+
+    Only points inside the sector's own keep-out count: min(x - xmin, xmax - x, y - ymin,
+    ymax - y) - r - _SIDE >= 0 holds exactly when it holds for the x and the y terms apart
+    (rounding is monotonic), so they are a product of x and y ranges. They are taken in
+    tiles of _TILE x _TILE points, nearest tile first by a lower bound of its costs; the
+    points of the tiles taken so far are tried in order as far as no later tile can hold
+    a lower one, and the first clear one is the answer."""
     sec = model.sectors[v]
-    xs = np.arange(math.ceil(sec.xmin / _STEP), math.floor(sec.xmax / _STEP) + 1) * _STEP
-    ys = np.arange(math.ceil(sec.ymin / _STEP), math.floor(sec.ymax / _STEP) + 1) * _STEP
-    if not xs.size or not ys.size:
-        return None
-    gx, gy = np.meshgrid(xs, ys)
-    pts = np.stack([gx.ravel(), gy.ravel()], axis=1)
-    pts = pts[_clearance(model, v, pts, r, others) >= 0.0]
-    if not pts.shape[0]:
-        return None
-    x, y = pts[:, 0], pts[:, 1]
-    side = np.minimum.reduce([x - sec.xmin, sec.xmax - x, y - sec.ymin, sec.ymax - y])
-    cost = np.hypot(x - p[0], y - p[1]) + _WALL_WEIGHT * side
-    # lexicographic on (cost in micrometres, x, y): the same spot on every machine
-    key = np.lexsort((y, x, np.round(cost * 1e6)))
-    best = pts[key[0]]
-    return Point(float(best[0]), float(best[1]))
+    xs = [k * _STEP for k in range(math.ceil(sec.xmin / _STEP), math.floor(sec.xmax / _STEP) + 1)]
+    ys = [k * _STEP for k in range(math.ceil(sec.ymin / _STEP), math.floor(sec.ymax / _STEP) + 1)]
+    sx = [min(x - sec.xmin, sec.xmax - x) for x in xs]
+    sy = [min(y - sec.ymin, sec.ymax - y) for y in ys]
+    ix = [i for i, s in enumerate(sx) if s - r - _SIDE >= 0.0]
+    iy = [j for j, s in enumerate(sy) if s - r - _SIDE >= 0.0]
+    px, py = float(p[0]), float(p[1])
+    nx, ny = len(xs), len(ys)
+    tiles = []
+    for a in range(0, len(ix), _TILE):
+        cols = ix[a:a + _TILE]
+        gx = max(0.0, xs[cols[0]] - px, px - xs[cols[-1]])
+        sxm = min(sx[i] for i in cols)
+        for b in range(0, len(iy), _TILE):
+            rows = iy[b:b + _TILE]
+            gy = max(0.0, ys[rows[0]] - py, py - ys[rows[-1]])
+            low = math.sqrt(gx * gx + gy * gy) + _WALL_WEIGHT * min(sxm, min(sy[j] for j in rows))
+            tiles.append((low, a, b, cols, rows))
+    tiles.sort()
+    doors, portals = _doors(model, v), _portals(model, v)
+    heap: list[int] = []  # (cost in micrometres, x index, y index) as one int: that order
+    for t, (_, _, _, cols, rows) in enumerate(tiles):
+        for j in rows:
+            dy, syj = ys[j] - py, sy[j]
+            for i in cols:
+                side = sx[i] if sx[i] < syj else syj
+                c = round((abs(complex(xs[i] - px, dy)) + _WALL_WEIGHT * side) * 1e6)
+                heappush(heap, (c * nx + i) * ny + j)
+        # every later tile's costs are >= its bound: its keys are above `below`
+        below = (math.floor((tiles[t + 1][0] - _BOUND) * 1e6) * nx * ny if t + 1 < len(tiles)
+                 else math.inf)
+        while heap and heap[0] < below:
+            i, j = divmod(heappop(heap) % (nx * ny), ny)
+            if _keeps_out(doors, portals, xs[i], ys[j], r, others):
+                return Point(xs[i], ys[j])
+    return None

@@ -1,5 +1,8 @@
 """Light agents (issue 18): the own routines that replace scipy in an agent return what
-scipy returns, and an agent's process does not import the heavy libraries."""
+scipy returns, and an agent's process does not import the heavy libraries: no scipy, and
+with the default planner and the worldsim body no numpy either (the routines that replace
+numpy are checked against it in tests/unit/test_numpy_free.py)."""
+
 
 import numpy as np
 from hypothesis import given, settings
@@ -79,10 +82,67 @@ def _imported(code: str) -> set[str]:
 _HEAVY = {"numpy", "scipy", "networkx", "matplotlib", "pandas"}
 
 
-def test_agent_imports_no_scipy_until_a_planner_needs_it():
+def test_agent_imports_no_numpy_nor_scipy():
     mods = _imported("import shared.cli, shared.commands.agent, agent.node")
     assert "zenoh" in mods and "agent" in mods  # the check sees what was imported
-    assert not mods & {"scipy", "networkx", "matplotlib", "pandas"}
+    assert not mods & _HEAVY
+
+
+# An agent (the default worldsim body, planner `game`) through the first stages of a
+# generated office: every stage handed to it as the coordinator sends it, scans answered
+# by its controller, a kinematic robot driven by the commands (a fake session: no Zenoh)
+_AGENT_RUN = """
+import math
+from agent.node import Agent, AgentConfig
+from shared.core.logsim import simulate
+from shared.core.planners import Planner
+from shared.core.worldgen import generate
+from shared.wire.messages import Scan, Stage, encode
+from shared.wire.transport import ZenohArgs
+
+class _Pub:
+    key_expr = "k"
+    def put(self, *a, **kw):
+        pass
+
+class _Session:
+    def declare_publisher(self, *a, **kw):
+        return _Pub()
+
+w = generate(rooms=20, seed=3, robots=8)
+stages = [r.input for r in simulate(w, "event", Planner(w, bodies=True), max_stages=40).stages]
+parked = waypoints = ticks = 0
+for robot in (1, 2, 5):
+    agent = Agent(AgentConfig(robot, ZenohArgs(team=stages[0].team), verbose=False), w, _Session())
+    cmds = []
+    agent.body.command = lambda tick, vel, omega, e, s: cmds.append((vel, omega))
+    tick = 0
+    for si in stages:
+        tick += 1
+        msg = Stage(sender="coordinator", epoch=si.epoch, stage=si.stage, reason="done",
+                    input=si.encode(), tick=tick)
+        assert agent.handle_stage(encode(msg))
+        me = next(m for m in si.members if m.robot == robot)
+        x, y, th = me.position[0], me.position[1], 0.0
+        for _ in range(12):
+            tick += 1
+            v = agent.model.localise((x, y), agent.vertex)
+            ranges = agent.controller.expected_ranges((x, y, th))
+            agent.handle_scan(Scan("worldsim", robot, tick * 0.05, tick, ranges, x, y, th,
+                                   agent.model.ids[v] if v is not None else ""))
+            vel, omega = cmds[-1]
+            x, y, th = x + vel * 0.05 * math.cos(th), y + vel * 0.05 * math.sin(th), th + omega * 0.05
+            ticks += 1
+            waypoints += len(agent.controller.path) > 2
+        parked += agent.held.park is not None
+assert parked and waypoints and ticks == 3 * 12 * len(stages), (parked, waypoints, ticks)
+"""
+
+
+def test_an_agent_planning_parking_and_driving_imports_no_numpy():
+    mods = _imported(_AGENT_RUN)
+    assert "agent" in mods and "zenoh" in mods
+    assert not mods & _HEAVY
 
 
 def test_planning_a_stage_with_the_default_planner_imports_no_numpy():
