@@ -14,7 +14,6 @@ never pick one spot twice (lower ids choose first).
 from __future__ import annotations
 
 import math
-from heapq import heappop, heappush
 
 from shared.core.actions import Action
 from shared.core.model import Model
@@ -77,27 +76,41 @@ def _inside(sec, x: float, y: float, r: float) -> bool:
     return min(x - sec.xmin, sec.xmax - x, y - sec.ymin, sec.ymax - y) - r - _SIDE >= 0.0
 
 
-def _keeps_out(doors, portals, x: float, y: float, r: float, others) -> bool:
-    """Whether (x, y) keeps clear of the sector's doors and open portals and of `others`
-    (abs(complex) is libm's hypot, as np.hypot; math.hypot rounds otherwise)."""
-    for d in doors:
-        if abs(complex(x - d.cx, y - d.cy)) - d.radius - r - DOOR_CLEAR < 0.0:
-            return False
-    for w in portals:
-        along, across = (x, y) if w.axis == "h" else (y, x)
-        gap = abs(complex(min(max(along, w.lo), w.hi) - along, across - w.at))
-        if gap - r - PORTAL_CLEAR < 0.0:
-            return False
-    for o in others:
-        if abs(complex(x - o[0], y - o[1])) - 2 * r - ROBOT_CLEAR < 0.0:
+_DOOR, _ALONG_X, _ALONG_Y, _ROBOT = 0, 1, 2, 3
+
+
+def _keepouts(model: Model, v: int, others) -> list[tuple]:
+    """Sector v's doors, open portals and the `others` as checks for `_keeps_out`."""
+    out: list[tuple] = [(_DOOR, d.cx, d.cy, d.radius) for d in _doors(model, v)]
+    out += [(_ALONG_X if w.axis == "h" else _ALONG_Y, w.lo, w.hi, w.at)
+            for w in _portals(model, v)]
+    out += [(_ROBOT, o[0], o[1], 0.0) for o in others]
+    return out
+
+
+def _keeps_out(checks: list[tuple], x: float, y: float, r: float) -> bool:
+    """Whether (x, y) keeps DOOR_CLEAR from the door discs, PORTAL_CLEAR from the
+    portals and ROBOT_CLEAR from the robots of `checks` (the clearances of the numpy grid
+    this replaced, in the same floats: abs(complex) is libm's hypot, as np.hypot, where
+    math.hypot rounds otherwise). A check that fails moves to the front."""
+    for k, (kind, a, b, c) in enumerate(checks):
+        if kind == _DOOR:
+            out = abs(complex(x - a, y - b)) - c - r - DOOR_CLEAR >= 0.0
+        elif kind == _ROBOT:
+            out = abs(complex(x - a, y - b)) - 2 * r - ROBOT_CLEAR >= 0.0
+        else:
+            along, across = (x, y) if kind == _ALONG_X else (y, x)
+            out = abs(complex(min(max(along, a), b) - along, across - c)) - r - PORTAL_CLEAR >= 0.0
+        if not out:
+            if k:
+                checks.insert(0, checks.pop(k))
             return False
     return True
 
 
 def _clear(model: Model, v: int, p: Point, r: float, others) -> bool:
     x, y = float(p[0]), float(p[1])
-    return (_inside(model.sectors[v], x, y, r)
-            and _keeps_out(_doors(model, v), _portals(model, v), x, y, r, others))
+    return _inside(model.sectors[v], x, y, r) and _keeps_out(_keepouts(model, v, others), x, y, r)
 
 
 def _choose(model: Model, v: int, p: Point, r: float, others) -> Point | None:
@@ -108,8 +121,8 @@ def _choose(model: Model, v: int, p: Point, r: float, others) -> Point | None:
     ymax - y) - r - _SIDE >= 0 holds exactly when it holds for the x and the y terms apart
     (rounding is monotonic), so they are a product of x and y ranges. They are taken in
     tiles of _TILE x _TILE points, nearest tile first by a lower bound of its costs; the
-    points of the tiles taken so far are tried in order as far as no later tile can hold
-    a lower one, and the first clear one is the answer."""
+    clear points of the tiles taken so far are ordered, and the least is the answer once
+    no later tile can hold a lower one."""
     sec = model.sectors[v]
     xs = [k * _STEP for k in range(math.ceil(sec.xmin / _STEP), math.floor(sec.xmax / _STEP) + 1)]
     ys = [k * _STEP for k in range(math.ceil(sec.ymin / _STEP), math.floor(sec.ymax / _STEP) + 1)]
@@ -130,20 +143,20 @@ def _choose(model: Model, v: int, p: Point, r: float, others) -> Point | None:
             low = math.sqrt(gx * gx + gy * gy) + _WALL_WEIGHT * min(sxm, min(sy[j] for j in rows))
             tiles.append((low, a, b, cols, rows))
     tiles.sort()
-    doors, portals = _doors(model, v), _portals(model, v)
-    heap: list[int] = []  # (cost in micrometres, x index, y index) as one int: that order
+    checks = _keepouts(model, v, others)
+    best: list[int] = []  # clear points: (cost in micrometres, x index, y index) as one int
     for t, (_, _, _, cols, rows) in enumerate(tiles):
         for j in rows:
-            dy, syj = ys[j] - py, sy[j]
+            y, syj = ys[j], sy[j]
             for i in cols:
-                side = sx[i] if sx[i] < syj else syj
-                c = round((abs(complex(xs[i] - px, dy)) + _WALL_WEIGHT * side) * 1e6)
-                heappush(heap, (c * nx + i) * ny + j)
+                if _keeps_out(checks, xs[i], y, r):
+                    side = sx[i] if sx[i] < syj else syj
+                    c = round((abs(complex(xs[i] - px, y - py)) + _WALL_WEIGHT * side) * 1e6)
+                    best.append((c * nx + i) * ny + j)
         # every later tile's costs are >= its bound: its keys are above `below`
         below = (math.floor((tiles[t + 1][0] - _BOUND) * 1e6) * nx * ny if t + 1 < len(tiles)
                  else math.inf)
-        while heap and heap[0] < below:
-            i, j = divmod(heappop(heap) % (nx * ny), ny)
-            if _keeps_out(doors, portals, xs[i], ys[j], r, others):
-                return Point(xs[i], ys[j])
+        if best and min(best) < below:
+            i, j = divmod(min(best) % (nx * ny), ny)
+            return Point(xs[i], ys[j])
     return None
