@@ -7,7 +7,8 @@ Run `python benchmarks/solver.py` (about a minute); it prints Markdown tables.
    `StageGame`, measured side by side (interleaved) in one run; their ratio; whether the
    answers are identical on every stage.
 2. Generated offices of about 100, 1000 and 2000 vertices, N = 10, 100, 1000 robots: the
-   one-off precompute (eq. 2 graph and the all-pairs path table: `Planner.model()`), then
+   one-off precompute (eq. 2 graph and the whole all-pairs path table: `Planner.model()`
+   and `dist.rows()`; a replica computes only the rows it reads, when it reads them), then
    per stage the median of the whole replica step `Planner.plan` and of `solve_exact`
    alone on the built game, over several stages of a synchronous run.
 
@@ -112,7 +113,7 @@ def exact_at_scale(sizes: tuple[int, ...], robots: tuple[int, ...], stages: int,
                 continue
             planner = Planner(world)  # fresh: time the precompute and the first plan honestly
             pre, m = _time(planner.model, inputs[0].beliefs)  # the stage's beliefs: its model
-            pre += _time(lambda: m.dist)[0]
+            pre += _time(m.dist.rows)[0]  # the whole table (rows are computed when first read)
             first, _ = _time(planner.plan, inputs[0])
             pt, gt, et = [], [], []
             nash = "ok"
