@@ -337,8 +337,12 @@ class _Rays:
         return cell
 
     def cast(self, x: float, y: float, th: float) -> tuple[float, ...]:
+        if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(th)):
+            return (math.inf,) * N_RAYS  # as before: no hit test holds with inf or nan
         key = (math.floor(x / self._CELL), math.floor(y / self._CELL))
-        cell = self._cells.get(key) or self._cell(key)
+        cell = self._cells.get(key)
+        if cell is None:  # (an empty cell is a cell too)
+            cell = self._cell(key)
         reach, other, every = self.reach, self._other, self._every
         out = []
         for k in range(N_RAYS):

@@ -183,6 +183,27 @@ def test_ray_cast_equals_numpys_on_offices(office):
             assert rays.cast(x, y, th) == tuple(ref.raycast(x, y, th, np_walls, reach).tolist())
 
 
+def test_ray_cast_of_a_pose_with_inf_or_nan_is_numpys():
+    w = _office(6, 1, 3)
+    walls, np_walls = map_walls(w), ref.map_walls(w)
+    rays = _Rays(walls, 4.275)
+    bad = (math.inf, -math.inf, math.nan)
+    with np.errstate(invalid="ignore"):
+        for pose in [(b, 2.0, 0.3) for b in bad] + [(2.0, b, 0.3) for b in bad] + [
+                (2.0, 2.0, b) for b in bad] + [(300.0, 2.0, 0.3), (2.0, 2.0, 1e9)]:
+            assert rays.cast(*pose) == tuple(ref.raycast(*pose, np_walls, 4.275).tolist())
+
+
+def test_ray_cast_far_from_every_wall_is_numpys():
+    walls = [((0.0, 0.0), (1.0, 0.0)), ((0.0, 0.0), (0.0, 1.0))]
+    rays = _Rays(walls, 2.0)
+    np_walls = np.array(walls).reshape(-1, 2, 2)
+    for _ in range(2):  # twice: the (empty) cell is kept
+        assert rays.cast(10.0, 10.0, 0.1) == (math.inf,) * 8
+    assert rays.cast(0.5, 1.5, -math.pi / 2 + 0.01) == tuple(
+        ref.raycast(0.5, 1.5, -math.pi / 2 + 0.01, np_walls, 2.0).tolist())
+
+
 @settings(max_examples=300, deadline=None)
 @given(st.lists(st.tuples(_coord, _coord, _coord, _coord, st.integers(0, 3)), min_size=1,
                 max_size=25),
