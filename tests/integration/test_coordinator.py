@@ -174,11 +174,15 @@ def test_coordinator_restarts_from_its_log_merges_agents_visited_and_ends(tmp_pa
             stages = s.declare_subscriber(keys.stage(TEAM), FifoChannel(64))
             ends = s.declare_subscriber(keys.end(TEAM), FifoChannel(8))
             # robot 1's agent has seen every goal sector but s12 (worldsim poses the
-            # coordinator missed while it was down); robot 2's agent knows less
+            # coordinator missed while it was down); robot 2's agent knows less. Before
+            # stage 1.1 exists they hold nothing, as real agents (the coordinator asks
+            # joining agents on a fresh start too)
             answers = {1: goal[:-1], 2: ["s9"]}
+            held = [None]
             qs = [s.declare_queryable(keys.agent_state(TEAM, r),
                                       lambda q, r=r: q.reply(keys.agent_state(TEAM, r), msgpack.packb(
-                                          {"visited": answers[r], "epoch": 1, "stage": 1})))
+                                          {"visited": answers[r], "epoch": 1, "stage": 1}
+                                          if held[0] else {"visited": [], "epoch": 0, "stage": 0})))
                   for r in (1, 2)]
             toks = [s.liveliness().declare_token(keys.alive(TEAM, "worldsim"))] + [
                 s.liveliness().declare_token(keys.alive(TEAM, "agent", r)) for r in (1, 2)]
@@ -189,6 +193,7 @@ def test_coordinator_restarts_from_its_log_merges_agents_visited_and_ends(tmp_pa
                 smp = _recv(stages, 0.05)
                 msg = smp and decode(smp.payload.to_bytes(), Stage)
             assert msg is not None and (msg.epoch, msg.stage) == (1, 1)
+            held[0] = msg
             first.signal(signal.SIGKILL)  # a crash: no summary, no end
             assert first.proc.wait(timeout=5) == -signal.SIGKILL
 
