@@ -23,7 +23,9 @@ MOMENTS = {
 }
 
 
-def _trigger(team: Team, moment, timeout: float = 60.0) -> None:
+def _trigger(team: Team, moment, timeout: float = 100.0) -> None:
+    """Wait for the moment (wall seconds: robot 2's first FindDoor in office-large comes
+    at stage 45, 190 s simulated, which a loaded 2-core box took over 60 s to reach)."""
     kind, who, text = moment
     if kind == "stage":
         team.wait_stage(lambda s: s.reason == who, timeout=timeout)
