@@ -24,6 +24,7 @@ __all__ = ["Model", "PathTable", "ENERGY_MODES", "INF", "TRIES"]
 ENERGY_MODES = ("physical", "graph")
 INF = -1  # marks "no path" in integer path tables
 TRIES = 3  # an edge on which this many actions timed out is left out of the graph
+_DMIN_SETS = 4  # unexplored sets whose D_min values a model keeps (Model.dmin)
 
 
 class PathTable:
@@ -235,12 +236,30 @@ class Model:
         rows = range(self.n) if rows is None else rows
         if not unexplored:
             return (0,) * len(rows)
-        cols = sorted(unexplored)
+        memo = self._dmin_memo(unexplored)
+        cols = None
         out = []
         for v in rows:
-            r = self.dist.row(v)
-            out.append(min((r[u] for u in cols if r[u] != INF), default=INF))
+            d = memo.get(v)
+            if d is None:
+                cols = cols or sorted(unexplored)
+                r = self.dist.row(v)
+                d = memo[v] = min((r[u] for u in cols if r[u] != INF), default=INF)
+            out.append(d)
         return tuple(out)
+
+    def _dmin_memo(self, unexplored: frozenset[int]) -> dict[int, int]:
+        """The D_min values known for this unexplored set (vertex -> value): a stage asks
+        for the same ones as the stage before until a sector is visited. The newest
+        _DMIN_SETS sets are kept."""
+        memos = self.__dict__.setdefault("_dmin_memos", {})
+        memo = memos.pop(unexplored, None)
+        if memo is None:
+            memo = {}
+            while len(memos) >= _DMIN_SETS:
+                del memos[next(iter(memos))]
+        memos[unexplored] = memo  # the newest last
+        return memo
 
     def first_step(self, src: int, dst: int) -> int | None:
         """The first vertex after src on the min-cost path to dst, lowest index on ties."""

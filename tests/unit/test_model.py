@@ -117,6 +117,25 @@ def test_dmin_is_the_cost_to_the_nearest_unexplored_sector():
     assert M.dmin(frozenset()) == (0,) * M.n
 
 
+def test_dmin_answers_the_same_whatever_was_asked_before():
+    """D_min values are kept per unexplored set (a stage asks for the ones the stage
+    before did): any order of questions over many sets gives a fresh model's answers."""
+    import random
+
+    m = Model(generate(rooms=12, seed=2, robots=4))
+    sectors = list(range(m.n_sectors))
+    rng = random.Random(3)
+    sets = [frozenset(rng.sample(sectors, rng.randint(1, 6))) for _ in range(9)]
+    for _ in range(60):
+        u = rng.choice(sets)
+        rows = rng.sample(range(m.n), rng.randint(1, m.n))
+        want = tuple(min((m.dist[x, g] for g in u if m.dist[x, g] != INF), default=INF)
+                     for x in rows)
+        assert m.dmin(u, rows) == want
+        assert Model(m.world).dmin(u, rows) == want
+    assert len(m._dmin_memos) <= 4
+
+
 def test_dmin_is_inf_where_no_unexplored_sector_is_reachable():
     import json
 
