@@ -47,6 +47,12 @@ class _Run:
                 break
         raise AssertionError(f"no {prefix!r} line; got {self.lines[-20:]}")
 
+    def finish(self, timeout: float = 150.0) -> tuple[int, str]:
+        """Wait for the run's status line and its exit: (exit code, all it printed)."""
+        self.wait_for("status:", timeout)
+        rc = self.proc.wait(30)
+        return rc, "\n".join(self.lines) + self.proc.stdout.read()
+
     def close(self) -> None:
         if self.proc.poll() is None:
             os.killpg(self.proc.pid, signal.SIGKILL)
@@ -110,7 +116,10 @@ def test_run_works_from_a_folder_that_has_its_own_shared_package(tmp_path):
 
 def _agent_pid(launcher: int, rid: int) -> int:
     for pid in child_pids(launcher):
-        args = Path(f"/proc/{pid}/cmdline").read_bytes().split(b"\0")
+        try:
+            args = Path(f"/proc/{pid}/cmdline").read_bytes().split(b"\0")
+        except OSError:  # gone since it was listed
+            continue
         if b"agent" in args and b"--id" in args and args[args.index(b"--id") + 1] == b"%d" % rid:
             return pid
     raise AssertionError(f"no agent {rid} among the launcher's children")
@@ -123,12 +132,9 @@ def test_an_agent_killed_under_nashteam_run_is_a_fault_the_team_absorbs(tmp_path
     try:
         run.wait_for("STAGE")
         os.kill(_agent_pid(run.proc.pid, 2), signal.SIGKILL)
-        run.wait_for("status:", 150)
-        rc = run.proc.wait(30)
-        rest = run.proc.stdout.read()
+        rc, out = run.finish()
     finally:
         run.close()
-    out = "\n".join(run.lines) + rest
     assert "warning: agent-2 exited (-9) before the end; the team carries on without it" in out
     # the survivors' outcome (complete, or unreachable where robot 2's body closes a door:
     # when it dies depends on the load; tests/faults/test_completion.py checks outcomes)
@@ -155,12 +161,9 @@ def test_an_agent_killed_while_starting_does_not_hold_the_team(tmp_path):
                 assert time.monotonic() < deadline, "agent 2 was never started"
                 time.sleep(0.005)
         os.kill(victim, signal.SIGKILL)
-        run.wait_for("status:", 150)
-        rc = run.proc.wait(30)
-        rest = run.proc.stdout.read()
+        rc, out = run.finish()
     finally:
         run.close()
-    out = "\n".join(run.lines) + rest
     assert "warning: agent-2 exited (-9) while starting; the team starts without it" in out
     log = (tmp_path / "run" / "logs" / "coordinator.log").read_text()
     assert "START without agent-2: not here 3 s after the coordinator started" in log
