@@ -55,6 +55,9 @@ class TeamRun:
     start_wait: float | None = None  # the coordinator's --start-wait (None: its default)
 
 
+_AGENTS_LEAVE_S = 5.0  # s the agents get to leave on their own after the run's end
+
+
 class Interrupted(KeyboardInterrupt):
     """`nashteam run` got SIGINT, SIGTERM or SIGHUP: stop the children, then exit 130."""
 
@@ -114,6 +117,8 @@ def run_team(cfg: TeamRun, on_line: Callable[[str, str], None] | None = None) ->
             lost = _wait_agents(sup, cfg)
             if len(lost) < len(cfg.robots):
                 _supervise(sup, co, cfg, t0 + cfg.timeout, lost)
+                if not co.alive():
+                    _let_agents_leave(sup, _AGENTS_LEAVE_S)
             time.sleep(0.2)  # last statuses (agents report their end) reach the recorder
         codes = sup.stop_all()
     return _finish(cfg, time.monotonic() - t0, codes)
@@ -205,6 +210,15 @@ def _record(stack: ExitStack, obs, cfg: TeamRun) -> None:
         derive=scene.take))
     recorder = Recorder(obs, writer, keys.team_all(cfg.team), cfg.team, poll_s=0.5).start()
     stack.callback(recorder.close)
+
+
+def _let_agents_leave(sup: Supervisor, timeout: float) -> None:
+    """Once the coordinator has ended the run every agent leaves on its own: give them
+    the time to (stopping one in its teardown would show as a failed exit)."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline and any(
+            c.alive() for c in sup.children if c.name.startswith("agent-")):
+        time.sleep(0.05)
 
 
 def _wait_agents(sup: Supervisor, cfg: TeamRun) -> set[str]:

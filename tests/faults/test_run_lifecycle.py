@@ -170,3 +170,19 @@ def test_an_agent_killed_while_starting_does_not_hold_the_team(tmp_path):
     assert "STAGE 1.1 reason=start members=1,3 " in log
     assert "status: complete" in run.lines and rc == 0, run.lines[-20:]
     assert "Traceback" not in out and "exited unexpectedly" not in out
+
+
+def test_after_the_end_every_agent_leaves_on_its_own(tmp_path):
+    """Agents leave by themselves once the coordinator has ended the run; some take half
+    a second (an 8-robot office with `route`), and the launcher stopping them then made
+    their exit a failed one (-2, SIGINT in their teardown) in the run's summary."""
+    world = tmp_path / "office.json"
+    subprocess.run(python_cmd("worldgen", "--rooms", "20", "--seed", "3", "--robots", "8",
+                              "-o", str(world)), check=True, capture_output=True, timeout=60)
+    run = _Run(tmp_path, "--planner", "route", "--no-record", world=str(world))
+    try:
+        rc, out = run.finish()
+    finally:
+        run.close()
+    assert rc in (0, 3) and "status: " in out, out[-2000:]
+    assert "exit codes:" not in out, out[-2000:]
