@@ -353,7 +353,9 @@ class CoordinatorState:
         sectors, and one operator naming a vertex of the world; else none (counted), so a
         faulty agent cannot grow every quiet stage with what it sends."""
         route, doing = st.route, st.doing
-        left = set(self.unexplored())
+        cur = self.current.input  # the stage the status is for: its unexplored sectors (a
+        # sector visited since makes the next stage carry no routes anyway)
+        left = set(cur.goal) - set(cur.visited)
         if len(set(route)) != len(route) or not set(route) <= left:
             self.drops["status_bad_route"] += 1
             route = ()

@@ -605,3 +605,21 @@ def test_a_status_s_route_and_action_are_relayed_only_if_a_plan_could_have_them(
     assert s.drops["status_bad_route"] == 2 and s.drops["status_bad_action"] == 2
     s.on_status(status(1, st1, route=("s3",), doing="FD d12"), 0.6, 1)
     assert s.robots[1].route[1:] == (("s3",), "FD d12")
+
+
+def test_a_route_naming_a_sector_visited_after_its_stage_formed_is_no_bad_route():
+    """A status is checked against the stage it is for: a member may report its route
+    after the poses showed another robot entering a sector of it (honest, not counted)."""
+    w = load_world("paper-office")
+    s = CoordinatorState(w, "t", 3, planner="route")
+    s.on_worldsim(True, 0.0)
+    (ns,) = stages(_join_at_starts(s, w))
+    st1 = ns.input
+    left = [g for g in st1.goal if g not in st1.visited]
+    r2 = w.robots[1]
+    s.on_pose(Pose("worldsim", r2.id, 0.1, 2, r2.position.x, r2.position.y, 0.0, left[0]),
+              0.4, r2.id)  # robot 2's pose in an unexplored sector: visited now
+    assert left[0] in s.visited and s.ended is None
+    s.on_status(status(1, st1, route=(left[0], left[1])), 0.5, 1)
+    assert s.robots[1].route[1] == (left[0], left[1])
+    assert s.drops.get("status_bad_route", 0) == 0
