@@ -29,6 +29,10 @@ class Body(Protocol):
     def command(self, tick: int, vel: float, omega: float, epoch: int, stage: int) -> None:
         """Answer the scan of `tick`; (0, 0) stops the robot."""
 
+    def hold(self, tick: int, epoch: int, stage: int) -> None:
+        """The scan of `tick` is answered once the next stage exists (an event was just
+        reported): say so where the world can use it (lockstep worldsim), else nothing."""
+
     def team(self, alive: bool) -> None:
         """The coordinator's token came or went."""
 
@@ -63,7 +67,13 @@ class WorldsimBody:
         return scan
 
     def command(self, tick: int, vel: float, omega: float, epoch: int, stage: int) -> None:
-        payload = encode(Cmd(str(self.robot), self.robot, tick, vel, omega, epoch, stage))
+        self._put(Cmd(str(self.robot), self.robot, tick, vel, omega, epoch, stage))
+
+    def hold(self, tick: int, epoch: int, stage: int) -> None:
+        self._put(Cmd(str(self.robot), self.robot, tick, 0.0, 0.0, epoch, stage, hold=True))
+
+    def _put(self, cmd: Cmd) -> None:
+        payload = encode(cmd)
         self.pub.put(payload, attachment=self.cfg.keys.tag(str(self.pub.key_expr), payload,
                                                            ("worldsim",)))
 

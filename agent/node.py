@@ -319,6 +319,7 @@ class Agent:
             elif prev is not None and v != prev and v != self.model.result(h.vertex, h.action):
                 self._event("vertex", scan, f"{self.model.ids[prev]}->{self.model.ids[v]}")
         if fresh and h.reported and self.pending is None:
+            self.body.hold(scan.tick, *max(self.newest, (0, 0)))
             return False
         vel, omega = (0.0, 0.0) if h.reported or self.ended else (cmd.vel, cmd.omega)
         self._send_cmd(scan.tick, vel, omega)

@@ -205,6 +205,9 @@ class Ros2Body:
                 str(self.ack_pub.key_expr), payload, ("worldsim",)))
         self.cmd_pub.put(ros2.twist(v, w), ts_ns=round(tick * 1e9 / c.hz))
 
+    def hold(self, tick: int, epoch: int, stage: int) -> None:
+        return None  # a ROS robot's world does not wait on holds (no `Held`: docs/protocol.md)
+
     def _stop(self) -> None:
         """A zero Twist (on the sim clock: stamped as the answer to the last tick, as the
         worldsim body's stop is a Cmd for it, so the simulator takes it)."""

@@ -25,7 +25,8 @@ from shared.wire.auth import Keyring, Presence, Tokens, agent_role, token_nonce
 from shared.wire.stagelog import StageLog
 from coordinator.state import SENDER, START_WAIT, CoordinatorState, NewStage, Report, RunEnd
 from shared.wire import keys
-from shared.wire.messages import Beat, DecodeError, DropCounter, Event, Pose, Stage, Status, decode, encode
+from shared.wire.messages import (Beat, DecodeError, DropCounter, Event, Held, Pose, Stage, Status,
+                                  decode, encode)
 from shared.wire.runtime import Beater, announce_ready, beat_lease, team_session
 from shared.wire.transport import Inbox, ZenohArgs
 from shared.core.world import World
@@ -127,6 +128,8 @@ class Coordinator:
                 s.declare_queryable(keys.state(t), queries.sink("query"))
                 beats = Inbox(1024, self.drops)
                 s.declare_subscriber(keys.all_agent_beats(t), beats.sink("beat"))
+                # who holds a tick (lockstep): it completes a tick's events, at once
+                s.declare_subscriber(keys.held(t), events.sink("held"))
                 bare = keys.alive(t, SENDER)  # with a proof its readers check (auth)
                 proof = self.keys.token_proof(bare, self._stage_readers)
                 token = s.liveliness().declare_token(keys.alive(t, SENDER, None, proof))
@@ -166,8 +169,13 @@ class Coordinator:
                 msg = self._decode(smp, Pose, "pose", "worldsim")
                 if msg is not None:
                     self._emit(st.on_pose(msg, now, keys.parse_robot(str(smp.key_expr))))
-            for _, smp in events.drain():
+            for kind, smp in events.drain():
                 busy = True
+                if kind == "held":
+                    held = self._decode(smp, Held, "held", "worldsim")
+                    if held is not None:
+                        self._emit(st.on_held(held, now))
+                    continue
                 msg = self._decode(smp, Event, "event", _agent_of(smp))
                 if msg is not None:
                     self._emit(st.on_event(msg, now, keys.parse_robot(str(smp.key_expr))))
@@ -313,6 +321,7 @@ class Coordinator:
             self.drops.drop("world_state_decode")
             return
         self._entered = {x for x in entered if isinstance(x, str)}
+        self.state.holds = d.get("holds") is True  # this world says who holds a tick
         if _count(e) and _count(n) and self.state.adopt_epoch(e, n):
             self.restart = True
             self.out(f"EPOCH {self.state.epoch}: the team acts on stage {e}.{n}, "

@@ -44,7 +44,7 @@ from __future__ import annotations
 from collections import Counter, deque
 from dataclasses import dataclass, field, replace
 
-from shared.wire.messages import End, Event, Pose, Status
+from shared.wire.messages import End, Event, Held, Pose, Status
 from shared.core.model import INF, TRIES
 from shared.core.planners import Planner
 from shared.core.quant import qpos, qprob, unqprob
@@ -72,6 +72,10 @@ IGNORED_MAX = 256  # distinct outsiders' ids counted by name; the rest under "(o
 # s from the coordinator's start after which the first stage forms without the expected
 # robots not here yet (they join later, each with a join stage)
 START_WAIT = 60.0
+# s an event of tick T waits for worldsim's word on who holds T (`Held`, lockstep) and
+# for those robots' events: a bound for a lost sample, not a pacing
+HOLD_WAIT_S = 1.0
+HELD_TICKS = 8  # ticks whose holders are remembered
 ROUTES_WAIT_S = 1.0  # `route`: an event's stage waits this long at most for members' routes
 
 
@@ -186,6 +190,12 @@ class CoordinatorState:
         # events of the current stage waiting for poses (and, under `route`, for routes
         # until the deadline), in arrival order; the first one the poses back forms the stage
         self._deferred: tuple[list[Event], float] | None = None
+        self._deferred_at = 0.0  # when the first of them came
+        # lockstep worldsim says who holds a tick (`Held`, learned from its world state):
+        # then the stage of a tick's events waits for all of them and is formed from the
+        # lowest robot id's, so it does not depend on which arrives first
+        self.holds = False
+        self._held: dict[int, tuple[int, ...]] = {}  # tick -> robots holding it
         self._failed: list[Event] = []  # failed events of the current stage, not learned yet
         self.held = False  # the adapter holds the first stage back (restart recovery)
         self.world_lost = False  # worldsim went away mid-run; restage from its new poses
@@ -323,9 +333,37 @@ class CoordinatorState:
         self._remember(seen, cid)
         if self._deferred is None:
             self._deferred = ([ev], now + ROUTES_WAIT_S)
+            self._deferred_at = now
         else:
             self._deferred[0].append(ev)
         return self._try_deferred(now)
+
+    def on_held(self, held: Held, now: float) -> list[Output]:
+        """worldsim: every live agent has answered tick `held.tick` but these, which hold it."""
+        if held.sender != "worldsim":
+            self.drops["held_foreign"] += 1
+            return []
+        self._held[held.tick] = held.robots
+        while len(self._held) > HELD_TICKS:
+            del self._held[min(self._held)]
+        return self._try_deferred(now) if self._deferred is not None else []
+
+    def _holders_in(self, evs: list[Event], now: float) -> bool:
+        """Every event of the first waiting event's tick is here: worldsim said who holds
+        that tick and each of them that is a member has sent its event (or HOLD_WAIT_S
+        passed: a lost sample must not stall the team). True without holds."""
+        tick = min(ev.tick for ev in evs)
+        if not self.holds or tick < 0:
+            return True
+        if now - self._deferred_at >= HOLD_WAIT_S:
+            if tick not in self._held:
+                self.drops["held_wait_over"] += 1
+            return True
+        held = self._held.get(tick)
+        if held is None:
+            return False
+        have = {ev.robot for ev in evs if ev.tick == tick}
+        return all(r in have for r in held if self._in_stage(r) and self.robots[r].alive)
 
     def _try_deferred(self, now: float) -> list[Output]:
         """Form the stage of the first waiting event the poses back, once every member's
@@ -338,13 +376,23 @@ class CoordinatorState:
         evs, deadline = self._deferred
         if self.planner == "route" and not self._routes_reported() and now < deadline:
             return []
+        if not self._holders_in(evs, now):
+            return []
+        if self.holds:  # the canonical order: tick, then robot id
+            evs.sort(key=lambda ev: (ev.tick, ev.robot))
         while evs:
             ev = evs[0]
             if ev.tick >= 0 and not self._poses_reached(ev.tick):
                 return []
             evs.pop(0)
             if self._evident(ev):
-                return self._restage(ev.event, now, sender=ev)
+                others: frozenset[int] = frozenset()
+                if self.holds:  # the tick's other events: learned from in the same stage
+                    same = [e for e in evs if e.tick == ev.tick]
+                    for e in same:
+                        evs.remove(e)
+                    others = frozenset(e.robot for e in same if self._evident(e))
+                return self._restage(ev.event, now, sender=ev, others=others)
         self._deferred = None
         return []
 
@@ -632,7 +680,10 @@ class CoordinatorState:
         self.ended = RunEnd(end)
         return [self.ended]
 
-    def _restage(self, reason: str, now: float, sender: Event | None = None) -> list[Output]:
+    def _restage(self, reason: str, now: float, sender: Event | None = None,
+                 others: frozenset[int] = frozenset()) -> list[Output]:
+        """The next stage; `sender` the event that forms it, `others` the robots whose
+        events of the same tick it takes in too (they finished their operators as well)."""
         if self._deferred is not None:
             if self._deferred[0]:  # events of the old stage that lost the race
                 self.drops["event_stale"] += len(self._deferred[0])
@@ -641,7 +692,7 @@ class CoordinatorState:
         members = self.members
         if not members:
             return []  # no stage without members; the next join forms one
-        si = self._stage_input(members, sender)
+        si = self._stage_input(members, sender, others)
         ends = self._check_end_for(si)
         if ends:
             return ends
@@ -655,7 +706,8 @@ class CoordinatorState:
             self.t_first = self.t_last
         return [ns]
 
-    def _stage_input(self, members, sender: Event | None) -> StageInput:
+    def _stage_input(self, members, sender: Event | None,
+                     others: frozenset[int] = frozenset()) -> StageInput:
         ms = []
         for r in members:
             p = self.robots[r].pose
@@ -664,7 +716,7 @@ class CoordinatorState:
             ms.append(Member.at(r, p.vertex, Point(p.x, p.y)))
         ms = self._commitments(ms)
         if self.planner == "route" and self.current is not None:
-            ms = self._in_progress(ms, sender)
+            ms = self._in_progress(ms, sender, others)
         bodies = tuple(Body(r, qpos(v.pose.x), qpos(v.pose.y)) for r, v in sorted(self.robots.items())
                        if v.pose is not None and r not in members)
         blocked = tuple(sorted((a, b, c) for (a, b), c in self.failures.items() if c > 0))
@@ -690,15 +742,17 @@ class CoordinatorState:
             ms = [replace(m, route=self.robots[m.robot].route[1]) for m in ms]
         return ms
 
-    def _in_progress(self, ms: list[Member], sender: Event | None) -> list[Member]:
-        """Under `route`: every member but the event's sender carries the action its status
-        of the current stage reported (`Member.doing`); the planner lets it finish that
-        operator first (ignored where it is finished or no longer admissible)."""
+    def _in_progress(self, ms: list[Member], sender: Event | None,
+                     others: frozenset[int] = frozenset()) -> list[Member]:
+        """Under `route`: every member but the robots whose events form the stage carries
+        the action its status of the current stage reported (`Member.doing`); the planner
+        lets it finish that operator first (ignored where it is finished or no longer
+        admissible)."""
         cid = (self.current.input.epoch, self.current.input.stage)
         out = []
         for m in ms:
             rep = self.robots[m.robot].route
-            if rep is not None and rep[0] == cid and rep[2] and (
+            if rep is not None and rep[0] == cid and rep[2] and m.robot not in others and (
                     sender is None or sender.robot != m.robot):
                 m = replace(m, doing=rep[2])
             out.append(m)

@@ -32,7 +32,8 @@ import zenoh
 
 from shared.wire import keys
 from shared.wire.auth import Keyring, Presence, agent_role, token_nonce
-from shared.wire.messages import Beat, Cmd, Control, DecodeError, DoorState, End, decode, encode
+from shared.wire.messages import (Beat, Cmd, Control, DecodeError, DoorState, End, Held, decode,
+                                  encode)
 from shared.wire.runtime import announce_ready, beat_lease, team_session
 from shared.wire.transport import Inbox, ZenohArgs, open_session
 from shared.core.world import World
@@ -80,6 +81,9 @@ class _Process:
                          for r in self.engine.robot_ids}
         self.door_pub = {d.id: session.declare_publisher(keys.door(self.team, d.id), **bp)
                          for d in world.doors}
+        self.held_pub = session.declare_publisher(keys.held(self.team), express=True, **bp)
+        self.holds: set[int] = set()  # robots holding the current tick (Cmd.hold)
+        self.held_sent = -1  # the last tick a Held went out for
         # bounded inboxes: a flood drops the oldest samples, counted (drops); a zenoh
         # FifoChannel would block Zenoh's own threads when full, a RingChannel not count
         d = self.engine.drops
@@ -98,7 +102,7 @@ class _Process:
             keys.alive(self.team, SENDER, None, self.keys.token_proof(bare, ["coordinator"])))
 
     def close(self) -> None:
-        for ent in (self.token, *self._subs,
+        for ent in (self.token, *self._subs, self.held_pub,
                     *self.door_pub.values(), *self.scan_pub.values(), *self.pose_pub.values()):
             with contextlib.suppress(Exception):
                 ent.undeclare()
@@ -143,6 +147,12 @@ class _Process:
                 cmd = decode(s.payload.to_bytes(), Cmd)
             except DecodeError:
                 eng.drops.drop("cmd:malformed")
+                continue
+            if cmd.hold:
+                if r == cmd.robot and r in eng.robots and cmd.tick == eng.tick:
+                    self.holds.add(r)
+                else:
+                    eng.drops.drop("hold:stale")
                 continue
             why = eng.accept(keys.parse_robot(str(s.key_expr)), cmd)
             if why is not None:
@@ -232,6 +242,7 @@ class _Process:
     def state(self) -> dict:
         st = self.engine.state(self.live)
         st.update(mode="lockstep" if self.cfg.engine.lockstep else "paced", rtf=self.cfg.rtf,
+                  holds=self.announces_holds,
                   paused=self.paused, live=sorted(self.live), late={str(k): v for k, v in self.late.items()},
                   **self.cfg.extra_state)
         return st
@@ -257,6 +268,24 @@ class _Process:
         scan = encode(self.engine.scan_msg(rid))
         self.scan_pub[rid].put(scan, attachment=self.keys.tag(
             keys.scan(self.team, rid), scan, (agent_role(rid),)))
+
+    @property
+    def announces_holds(self) -> bool:
+        """Whether this world says who holds a tick (`Held`): in lockstep with the team's own
+        bodies (ROS 2 bodies send no holds, and a paced world does not wait for anyone)."""
+        return self.cfg.engine.lockstep and self.ros is None
+
+    def publish_held(self, missing: set[int]) -> None:
+        """Every live agent but those holding the current tick has answered it: say who
+        holds it, once a tick (the coordinator then has every event of the tick)."""
+        tick = self.engine.tick
+        if not missing or self.held_sent == tick or not missing <= self.holds \
+                or not self.announces_holds:
+            return
+        self.held_sent = tick
+        msg = encode(Held(SENDER, tick, tuple(sorted(missing))))
+        self.held_pub.put(msg, attachment=self.keys.tag(keys.held(self.team), msg,
+                                                        ("coordinator", "observer")))
 
     def publish_tick(self) -> None:
         if self.ros is not None:  # the agents' sensors first: they are the critical path
@@ -295,6 +324,7 @@ class _Process:
             if lockstep and self.live:
                 missing = eng.waiting_for(self.live)
                 if missing:
+                    self.publish_held(missing)
                     if now - published < grace:
                         stop.wait(_POLL)
                         continue
@@ -312,6 +342,7 @@ class _Process:
                 if now - due > 1.0:  # fell behind (or just became idle): do not race to catch up
                     anchor_wall, anchor_tick = now, eng.tick + 1
             eng.advance()
+            self.holds = set()
             self.publish_tick()
             published = time.monotonic()
 

@@ -25,7 +25,7 @@ import re
 
 __all__ = [
     "ROOT", "ID_RE", "check_id", "team_root", "team_all", "stage", "end", "status", "event",
-    "agent_state", "state", "world_state", "pose", "scan", "cmd", "door", "control",
+    "agent_state", "state", "world_state", "pose", "scan", "cmd", "held", "door", "control",
     "alive", "all_status", "all_events", "all_poses", "all_scans", "all_cmds", "all_doors",
     "all_control", "all_alive", "all_agent_states", "parse_robot", "parse_door", "parse_alive",
     "parse_alive_proof", "Classifier", "alive_any", "protocol", "all_protocols",
@@ -102,6 +102,11 @@ def scan(team: str, robot: int | str) -> str:
 
 def cmd(team: str, robot: int | str) -> str:
     return f"{team_root(team)}/world/robot/{check_id(robot, 'robot')}/cmd"
+
+
+def held(team: str) -> str:
+    """worldsim's `Held`: who holds the current tick (lockstep)."""
+    return f"{team_root(team)}/world/held"
 
 
 def door(team: str, door_id: str) -> str:

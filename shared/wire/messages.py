@@ -18,7 +18,7 @@ import msgpack
 
 __all__ = [
     "SCHEMA", "DecodeError", "Message", "Pose", "Scan", "Cmd", "DoorState", "Control",
-    "Stage", "End", "Status", "Event", "Clock", "Ack", "Beat", "encode", "decode", "DropCounter",
+    "Stage", "End", "Status", "Event", "Clock", "Ack", "Beat", "Held", "encode", "decode", "DropCounter",
 ]
 
 SCHEMA = 1
@@ -96,12 +96,33 @@ class Cmd(Message):
     omega: float
     epoch: int = 0  # the stage the agent acted under
     stage: int = 0
+    # no answer yet: the agent reported an event at this tick and answers once the next
+    # stage exists (lockstep); worldsim tells the coordinator who holds a tick (`Held`)
+    hold: bool = False
 
     def validate(self) -> None:
         _positive_id(self.robot)
         _nonneg(self.tick, "tick")
         if self.sender != str(self.robot):
             raise DecodeError("a cmd must be sent by its robot")
+
+
+@dataclass(frozen=True, slots=True)
+class Held(Message):
+    """worldsim -> coordinator (lockstep): every live agent has answered tick `tick` but
+    `robots`, which hold it (each reported an event of that tick): the events of a tick
+    are all known, so the stage they form does not depend on which arrives first."""
+
+    KIND: ClassVar[str] = "held"
+    tick: int
+    robots: tuple[int, ...]
+
+    def validate(self) -> None:
+        _nonneg(self.tick, "tick")
+        if list(self.robots) != sorted(set(self.robots)) or not self.robots:
+            raise DecodeError("held robots must be distinct, sorted and at least one")
+        for r in self.robots:
+            _positive_id(r)
 
 
 @dataclass(frozen=True, slots=True)

@@ -125,7 +125,9 @@ def run_team(world: World, *, seed: int = 0, noise: float = 0.0, theta: float = 
         while box:
             key, payload = box.pop(0)
             if key == keys.cmd(team, r):
-                cmds[r] = decode(payload, Cmd)
+                c = decode(payload, Cmd)
+                if not c.hold:  # a hold is no answer (this loop answers the scan itself)
+                    cmds[r] = c
             elif key == keys.status(team, r):
                 st = decode(payload, Status)
                 run.statuses.append({"robot": st.robot, "epoch": st.epoch, "stage": st.stage,

@@ -7,9 +7,9 @@ import json
 import pytest
 
 from shared.wire.stagelog import StageLog, replay
-from coordinator.state import (COMPLETE, POSE_MAX_AGE, UNREACHABLE, CoordinatorState, NewStage,
-                               Report, RunEnd)
-from shared.wire.messages import Event, Pose, Status
+from coordinator.state import (COMPLETE, HOLD_WAIT_S, POSE_MAX_AGE, UNREACHABLE,
+                               CoordinatorState, NewStage, Report, RunEnd)
+from shared.wire.messages import Event, Held, Pose, Status
 from shared.core.quant import qpos
 from shared.core.stage import StageInput, solution_digest
 from shared.core.worldfile import load_world, parse_world
@@ -623,3 +623,52 @@ def test_a_route_naming_a_sector_visited_after_its_stage_formed_is_no_bad_route(
     s.on_status(status(1, st1, route=(left[0], left[1])), 0.5, 1)
     assert s.robots[1].route[1] == (left[0], left[1])
     assert s.drops.get("status_bad_route", 0) == 0
+
+
+def _same_tick(world, order, holds=True):
+    """Robot 1 done at door d12 and robot 2 failed at d23 ("door closed"), both at tick 2,
+    their samples and worldsim's Held delivered in `order`; the stage they form."""
+    s = started(world)
+    s.holds = holds
+    s.on_pose(pose(1, vertex="d12", x=3.6, y=2.0, tick=2), 0.9, 1)
+    s.on_pose(pose(2, vertex="s2", x=7.3, y=2.0, tick=2), 0.9, 2)
+    samples = {
+        1: lambda t: s.on_event(Event("1", 1, 1, 1, "done", "d12", qpos(3.6), qpos(2.0),
+                                      tick=2), t, 1),
+        2: lambda t: s.on_event(Event("2", 2, 1, 1, "failed", "s2", qpos(7.3), qpos(2.0),
+                                      reason="door closed", door="d23", tick=2), t, 2),
+        "held": lambda t: s.on_held(Held("worldsim", 2, (1, 2)), t),
+    }
+    outs = []
+    for k, what in enumerate(order):
+        outs += samples[what](1.0 + 0.01 * k)
+    return s, stages(outs)
+
+
+def test_the_events_of_one_tick_form_the_same_stage_whichever_comes_first(world):
+    """Lockstep: worldsim says who holds a tick; the stage waits for all their events and
+    is formed from the lowest robot id's, learning from the others (a door closed), so
+    the run does not depend on which sample arrives first."""
+    got = []
+    for order in ((2, 1, "held"), ("held", 1, 2), (1, "held", 2), (2, "held", 1)):
+        s, (ns,) = _same_tick(world, order)
+        assert ns.reason == "done" and dict(ns.input.beliefs)["d23"] == 125_000
+        assert s.drops.get("event_stale", 0) == 0
+        got.append(ns.input.digest())
+    assert len(set(got)) == 1
+    s, partial = _same_tick(world, (2, 1))  # no word from worldsim yet: it waits
+    assert partial == []
+    (late,) = stages(s.on_tick(1.0 + HOLD_WAIT_S))  # but not for ever
+    assert late.input.digest() == got[0] and s.drops["held_wait_over"] == 1
+
+
+def test_without_holds_the_first_event_of_a_tick_forms_the_stage_as_before(world):
+    _, (a,) = _same_tick(world, (2, 1), holds=False)
+    _, (b,) = _same_tick(world, (1, 2), holds=False)
+    assert (a.reason, b.reason) == ("failed", "done") and a.input.digest() != b.input.digest()
+
+
+def test_a_held_sample_not_from_worldsim_is_dropped(world):
+    s = started(world)
+    s.holds = True
+    assert s.on_held(Held("2", 2, (1, 2)), 1.0) == [] and s.drops["held_foreign"] == 1
