@@ -4,7 +4,8 @@ Run `python benchmarks/completion.py` (the full sweep: offices `nashteam worldge
 {6, 12, 20} --seed {1..4} --robots K`, K in {2, 4, 6, 8}, plus the paper office with 3
 robots; every run `nashteam run WORLD --timeout 300`, real processes, one team at a time)
 or `--quick` (3 worlds); `--rooms`, `--seeds`, `--teams` and `--sim-seed` sweep other
-offices than these (worlds the project was not tuned on). Per run it records the physical outcome (status and unreachable
+offices than these (worlds the project was not tuned on; written as completion-custom.*).
+Per run it records the physical outcome (status and unreachable
 set from the coordinator's summary), the simulated completion time, stages, failed stages
 and wall time, and compares them with the expected outcome: the logical simulator
 (`plan --mode event`) on the world with worldsim's true door states (the doors its seed
@@ -263,7 +264,8 @@ def plot(results: list[Cell], path: Path) -> None:
 
 def main() -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    p.add_argument("--quick", action="store_true", help="a 3-world subset")
+    p.add_argument("--quick", action="store_true",
+                   help="a 3-world subset (--rooms, --seeds, --teams do not apply)")
     p.add_argument("--repeats", action="store_true", help="also the three-repeat digest check")
     p.add_argument("--timeout", type=float, default=300.0)
     p.add_argument("--sim-seed", type=int, default=0, help="worldsim seed (doors, furniture)")
@@ -280,7 +282,10 @@ def main() -> int:
     print(text)
     if not args.no_write:
         OUT.mkdir(parents=True, exist_ok=True)
-        name = "completion-quick" if args.quick else "completion"
+        custom = (tuple(args.rooms), tuple(args.seeds), tuple(args.teams), args.paper,
+                  args.sim_seed) != (ROOMS, SEEDS, TEAMS, True, 0)
+        name = "completion-quick" if args.quick else (
+            "completion-custom" if custom else "completion")  # the default sweep's files stay
         (OUT / f"{name}.md").write_text(text)
         (OUT / f"{name}.json").write_text(json.dumps(
             {"cells": [dataclasses.asdict(c) | {"ok": c.ok, "ratio": c.ratio} for c in results],

@@ -49,7 +49,7 @@ class CoordinatorConfig:
     robots: int | None = None
     settle: float = 0.5  # s after a restart before the first stage may form
     start_wait: float = START_WAIT  # s the first stage waits for every expected robot
-    query_timeout: float = 1.0  # s to wait for agents' state replies after a restart
+    query_timeout: float = 1.0  # s to wait for agents' and worldsim's state replies at a start
     game: str = "team"
     energy: str = "physical"
     planner: str = "game"
@@ -280,7 +280,7 @@ class Coordinator:
         real robots, learns the team's epoch only from the agents)."""
         from zenoh.handlers import FifoChannel
 
-        if not (self.state.current is None and ident.isdigit()):
+        if not (self.state.current is None and ident.isdigit() and str(int(ident)) == ident):
             return
         r = int(ident)
         if r not in self.state.world_ids or r in self._queried:
@@ -391,6 +391,9 @@ class Coordinator:
         (robots whose only pose source is themselves: docs/protocol.md)."""
         if _WORLD not in self._queried:  # worldsim's answer is still to come
             return
+        if not self.state.restart:  # a fresh run: what an agent holds from before is no claim
+            self._claims.clear()
+            return
         for r, claimed in sorted(self._claims.items()):
             ok = [x for x in claimed if self._entered is None or x in self._entered]
             for _ in range(len(claimed) - len(ok)):
@@ -413,7 +416,8 @@ class Coordinator:
                 if o.reason == "start" and self.state.missing_at_start:
                     gone = ",".join(f"agent-{r}" for r in self.state.missing_at_start)
                     self.out(f"START without {gone}: not here {self.cfg.start_wait:g} s after "
-                             f"the coordinator started; each joins when it comes")
+                             f"the coordinator started (no agent, or no pose); each joins "
+                             f"when it comes")
                 self.out(f"STAGE {si.epoch}.{si.stage} reason={o.reason} "
                          f"members={','.join(str(m.robot) for m in si.members)} "
                          f"visited={len(si.visited)}/{len(si.goal)} tick={o.tick} "
@@ -506,7 +510,8 @@ def _this_run(records: list[dict]) -> list[dict]:
 
 
 def _count(x) -> bool:
-    return isinstance(x, int) and not isinstance(x, bool) and 0 <= x < 2**62
+    """An epoch or stage count we can go on from (+1 must still fit a message's int)."""
+    return isinstance(x, int) and not isinstance(x, bool) and 0 <= x < 2**62 - 1
 
 
 def _drain(ch, limit: int = 4096):

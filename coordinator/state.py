@@ -451,8 +451,10 @@ class CoordinatorState:
         posed = [r for r, v in self.robots.items() if v.alive and v.pose is not None]
         if self.restart:
             alive = [r for r, v in self.robots.items() if v.alive]
-            if not alive or len(posed) != len(alive) or now - self.started_at < self.settle:
+            if not posed or now - self.started_at < self.settle:
                 return []
+            if len(posed) != len(alive) and now - self.started_at < self.start_wait:
+                return []  # an alive agent whose robot has no pose (yet) holds it, a while
             reason = "restart"
         else:
             missing = tuple(r for r in self.expected if r not in posed)

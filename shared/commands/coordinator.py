@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 from pathlib import Path
 
 from shared.core.model import ENERGY_MODES
@@ -44,7 +45,8 @@ def configure(p: argparse.ArgumentParser) -> None:
                         "team starts with the robots that are here, the others join when "
                         "they come (default 60)")
     p.add_argument("--query-timeout", type=float, default=1.0, metavar="S",
-                   help="after a restart, seconds to wait for agents' state replies (default 1)")
+                   help="before the first stage, seconds to wait for the agents' and "
+                        "worldsim's state replies (default 1)")
     add_zenoh_args(p)
 
 
@@ -68,8 +70,8 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError(f"--planner: {e}") from None
     for flag, v in (("--settle", args.settle), ("--query-timeout", args.query_timeout),
                     ("--start-wait", args.start_wait)):
-        if v is not None and v < 0:
-            raise UsageError(f"{flag} must be >= 0, not {v:g}")
+        if v is not None and not (math.isfinite(v) and v >= 0):
+            raise UsageError(f"{flag} must be a finite number >= 0, not {v:g}")
     log = args.log if args.log is not None else default_log(z.team)
     summary = args.summary if args.summary is not None else default_summary(log)
     from shared.wire.auth import keyring_for

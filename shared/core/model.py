@@ -13,6 +13,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from functools import cached_property
+from array import array
 from heapq import heappop, heappush
 
 from shared.core.actions import FD, GT, TD, WAIT, Action
@@ -30,7 +31,8 @@ _DMIN_SETS = 4  # unexplored sets whose D_min values a model keeps (Model.dmin)
 class PathTable:
     """The all-pairs min-cost table of a weighted digraph: `t[i, j]` is the cost of a
     min-cost path from i to j (an exact int; 0 on the diagonal, INF where there is none),
-    `t.row(i)` (or `t[i]`) all of row i as a tuple. Read-only.
+    `t.row(i)` (or `t[i]`) all of row i, a read-only sequence of ints (an int64 `array`:
+    8 bytes a cell, as the numpy table had; a tuple of ints costs five times that).
 
     Row i is computed the first time it is read, and kept: a stage reads the rows of its
     robots' vertices and their neighbours, not all of them. Integer weights >= 0, so every
@@ -67,7 +69,7 @@ class PathTable:
         self._succ = tuple(tuple(sorted(r.items())) for r in red)
         self._into = tuple((v, tuple(sorted(pred[v].items()))) for v in range(n) if not hub[v])
         self._out = tuple(() if hub[v] else tuple(sorted(succ[v].items())) for v in range(n))
-        self._rows: list[tuple[int, ...] | None] = [None] * n
+        self._rows: list[array | None] = [None] * n
 
     def __len__(self) -> int:
         return self.n
@@ -78,7 +80,7 @@ class PathTable:
             return (self._rows[i] or self.row(i))[j]
         return self.row(ij)
 
-    def row(self, i: int) -> tuple[int, ...]:
+    def row(self, i: int) -> array:
         """Row i: the cost from i to every vertex."""
         r = self._rows[i]
         if r is None:
@@ -86,11 +88,11 @@ class PathTable:
             r = self._rows[i] = self._from_hub(i) if self._hub[i] else self._from_leaf(i)
         return r
 
-    def rows(self) -> tuple[tuple[int, ...], ...]:
+    def rows(self) -> tuple[array, ...]:
         """Every row (the whole table)."""
         return tuple(self.row(i) for i in range(self.n))
 
-    def _from_hub(self, src: int) -> tuple[int, ...]:
+    def _from_hub(self, src: int) -> array:
         succ = self._succ
         best = [INF] * self.n
         best[src] = 0
@@ -112,16 +114,16 @@ class PathTable:
                 if d != INF and (m == INF or d + w < m):
                     m = d + w
             best[v] = m
-        return tuple(best)
+        return array("q", best)
 
-    def _from_leaf(self, src: int) -> tuple[int, ...]:
+    def _from_leaf(self, src: int) -> array:
         best = [INF] * self.n
         for v, w in self._out[src]:  # a left-out vertex is left onto a hub
             for t, d in enumerate(self.row(v)):
                 if d != INF and (best[t] == INF or w + d < best[t]):
                     best[t] = w + d
         best[src] = 0
-        return tuple(best)
+        return array("q", best)
 
 
 @dataclass(frozen=True, slots=True)

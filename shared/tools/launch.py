@@ -234,6 +234,9 @@ def _wait_agents(sup: Supervisor, cfg: TeamRun) -> set[str]:
             lost.add(name)
             print(f"warning: {name} exited ({sup.get(name).proc.returncode}) while starting; "
                   f"the team starts without it; see {cfg.run_dir / 'logs'}", file=sys.stderr)
+        except TimeoutError:  # alive, not up (stopped, a crawling box): it may still come
+            print(f"warning: {name} is not up after 30 s; the team starts without it and "
+                  f"it joins if it comes; see {cfg.run_dir / 'logs'}", file=sys.stderr)
     if len(lost) == len(cfg.robots):
         print("error: every agent exited while starting", file=sys.stderr)
     return lost

@@ -322,8 +322,8 @@ def decode(data: bytes, kind: type[T]) -> T:
             raise DecodeError(f"missing field {name!r}")
     if len(d) > len(args) + 2:
         extra = set(d) - spec.allowed
-        if extra:
-            raise DecodeError(f"unknown fields {sorted(extra)}")
+        if extra:  # str() first: msgpack map keys may be bytes too (no order with str)
+            raise DecodeError(f"unknown fields {sorted(map(str, extra))}")
     msg = kind(**args)
     msg.validate()
     return msg

@@ -150,7 +150,9 @@ def test_an_agent_killed_while_starting_does_not_hold_the_team(tmp_path):
     lost before the first stage: the launcher says so and goes on, the coordinator starts
     without it after its start wait, and the others explore (before: a traceback from the
     launcher, or a coordinator waiting for it for ever)."""
-    run = _Run(tmp_path, "--start-wait", "3", world="paper-office")
+    # the wait counts from the coordinator's start, before the agents are started: long
+    # enough for agents 1 and 3 to be up on a loaded box
+    run = _Run(tmp_path, "--start-wait", "12", world="paper-office")
     try:
         deadline = time.monotonic() + 30
         while True:
@@ -166,7 +168,7 @@ def test_an_agent_killed_while_starting_does_not_hold_the_team(tmp_path):
         run.close()
     assert "warning: agent-2 exited (-9) while starting; the team starts without it" in out
     log = (tmp_path / "run" / "logs" / "coordinator.log").read_text()
-    assert "START without agent-2: not here 3 s after the coordinator started" in log
+    assert "START without agent-2: not here 12 s after the coordinator started" in log
     assert "STAGE 1.1 reason=start members=1,3 " in log
     assert "status: complete" in run.lines and rc == 0, run.lines[-20:]
     assert "Traceback" not in out and "exited unexpectedly" not in out

@@ -309,6 +309,42 @@ def test_resume_continues_ids_keeps_visited_and_holds_until_released(world):
     assert dict(ns.input.beliefs)["d23"] == 125_000
 
 
+def test_a_restart_waits_for_an_alive_robots_pose_only_for_the_start_wait(world):
+    """After a restart every alive member needs a pose; one whose robot never gets one
+    (its pose source is down) holds the team only for the start wait."""
+    s = CoordinatorState.resume(world, "t", 2, _Rp(3, 17, ("s1",), {}), 0.0, settle=0.5,
+                                start_wait=5.0)
+    s.on_worldsim(True, 0.0)
+    s.on_join("1", 0.0)
+    s.on_join("2", 0.0)
+    s.on_pose(pose(1), 0.1, 1)
+    s.release()
+    assert s.on_tick(1.0) == [] and s.on_tick(4.9) == []
+    (ns,) = stages(s.on_tick(5.0))
+    assert ns.reason == "restart" and [m.robot for m in ns.input.members] == [1]
+
+
+def test_a_fresh_start_takes_no_visited_claims_from_agents(tmp_path):
+    """Agents are asked for their state on every start (the stage they hold), but what one
+    holds from before a fresh run is no claim of this run: only after a restart are claims
+    merged."""
+    import threading
+
+    from coordinator.node import _WORLD, Coordinator, CoordinatorConfig
+    from shared.wire.transport import ZenohArgs
+
+    w = load_world("paper-office")
+    c = Coordinator(CoordinatorConfig(w, ZenohArgs(team="t"), tmp_path / "stages.log",
+                                      tmp_path / "summary.json"), threading.Event())
+    c.log.close()
+    g = sorted(w.goal)
+    c._claims = {1: [g[0], g[1]]}
+    c._queried.add(_WORLD)
+    c._entered = None
+    c._merge_claims(0.0)
+    assert not c.state.visited & {g[0], g[1]} and not c._claims
+
+
 def test_resume_after_an_ended_run_starts_afresh_with_monotonic_ids(world):
     s = CoordinatorState.resume(world, "t", 2, _Rp(2, 9, ("s1", "s2", "s3"), {"d23": 0}, True), 0.0)
     assert (s.epoch, s.next_stage, s.restart, s.held) == (3, 10, False, False)
@@ -526,6 +562,7 @@ def test_a_restart_takes_the_agents_visited_claims_only_where_worldsim_saw_them(
     c = Coordinator(CoordinatorConfig(w, ZenohArgs(team="t"), tmp_path / "stages.log",
                                       tmp_path / "summary.json"), threading.Event())
     c.log.close()
+    assert c.state.adopt_epoch(1, 9)  # an agent holds 1.9: the log was lost
     g = sorted(w.goal)
     c._claims = {1: [g[0], g[1]], 2: [g[2]]}
     c._merge_claims(0.0)  # worldsim has not answered yet: nothing is taken

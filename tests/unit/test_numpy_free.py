@@ -77,7 +77,7 @@ def test_path_table_equals_the_numpy_floyd_warshall(g, rnd):
 def test_model_table_equals_the_numpy_floyd_warshall(office):
     m = Model(_office(*office))
     want = ref.model_table(m)
-    assert list(m.dist.rows()) == [tuple(r) for r in want.tolist()]
+    assert [tuple(r) for r in m.dist.rows()] == [tuple(r) for r in want.tolist()]
     assert m.dist_array.dtype == np.int64 and np.array_equal(m.dist_array, want)
 
 
