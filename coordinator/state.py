@@ -187,10 +187,10 @@ class CoordinatorState:
         self._planner = Planner(world)
         self.failures: dict[tuple[str, str], int] = {}  # edge -> failures since last crossed
         self.tries: Counter[tuple[str, str]] = Counter()  # edge -> failures in the whole run
-        # events of the current stage waiting for poses (and, under `route`, for routes
-        # until the deadline), in arrival order; the first one the poses back forms the stage
-        self._deferred: tuple[list[Event], float] | None = None
-        self._deferred_at = 0.0  # when the first of them came
+        # events of the current stage waiting for poses (under `route` for routes too, at
+        # most ROUTES_WAIT_S; with holds for the tick's other events, at most HOLD_WAIT_S),
+        # in arrival order; the first one the poses back forms the stage
+        self._deferred: tuple[list[Event], float] | None = None  # (events, when the first came)
         # lockstep worldsim says who holds a tick (`Held`, learned from its world state):
         # then the stage of a tick's events waits for all of them and is formed from the
         # lowest robot id's, so it does not depend on which arrives first
@@ -332,8 +332,7 @@ class CoordinatorState:
             return []
         self._remember(seen, cid)
         if self._deferred is None:
-            self._deferred = ([ev], now + ROUTES_WAIT_S)
-            self._deferred_at = now
+            self._deferred = ([ev], now)
         else:
             self._deferred[0].append(ev)
         return self._try_deferred(now)
@@ -355,7 +354,7 @@ class CoordinatorState:
         tick = min(ev.tick for ev in evs)
         if not self.holds or tick < 0:
             return True
-        if now - self._deferred_at >= HOLD_WAIT_S:
+        if now - self._deferred[1] >= HOLD_WAIT_S:
             if tick not in self._held:
                 self.drops["held_wait_over"] += 1
             return True
@@ -373,8 +372,8 @@ class CoordinatorState:
         first command of a stage, so in lockstep the routes are there before any event of
         it: the wait is a bound. An event the poses do not back is dropped and counted
         (`_evident`) and the next one waiting is looked at: none is lost."""
-        evs, deadline = self._deferred
-        if self.planner == "route" and not self._routes_reported() and now < deadline:
+        evs, since = self._deferred
+        if self.planner == "route" and not self._routes_reported() and now < since + ROUTES_WAIT_S:
             return []
         if not self._holders_in(evs, now):
             return []

@@ -52,6 +52,7 @@ def configure(p: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from coordinator.node import CoordinatorConfig
+    from coordinator.state import START_WAIT
     from coordinator.node import run as run_node
     from shared.errors import UsageError
     from shared.wire.runtime import stop_event
@@ -80,7 +81,7 @@ def run(args: argparse.Namespace) -> int:
                             settle=args.settle, query_timeout=args.query_timeout,
                             game=args.game, energy=args.energy, planner=planner,
                             keys=keyring_for(z.key_file, z.team, "coordinator"),
-                            **({} if args.start_wait is None else {"start_wait": args.start_wait}))
+                            start_wait=START_WAIT if args.start_wait is None else args.start_wait)
     stop = stop_event()
     from shared.wire.stagelog import LogError
 

@@ -152,6 +152,7 @@ class Model:
         if beliefs:
             self.beliefs.update(beliefs)
         self.hysteresis = hysteresis
+        self._dmin_memos: dict[frozenset[int], dict[int, int]] = {}  # Model.dmin
         self.goal = tuple(self.index[g] for g in world.goal)
         self.centres: tuple[Point, ...] = tuple(s.centre for s in world.sectors) + tuple(
             d.centre for d in world.doors)
@@ -254,7 +255,7 @@ class Model:
         """The D_min values known for this unexplored set (vertex -> value): a stage asks
         for the same ones as the stage before until a sector is visited. The newest
         _DMIN_SETS sets are kept."""
-        memos = self.__dict__.setdefault("_dmin_memos", {})
+        memos = self._dmin_memos
         memo = memos.pop(unexplored, None)
         if memo is None:
             memo = {}
