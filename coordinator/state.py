@@ -348,15 +348,17 @@ class CoordinatorState:
         return self._try_deferred(now) if self._deferred is not None else []
 
     def _holders_in(self, evs: list[Event], now: float) -> bool:
-        """Every event of the first waiting event's tick is here: worldsim said who holds
-        that tick and each of them that is a member has sent its event (or HOLD_WAIT_S
+        """Every event of the earliest tick a waiting event names is here: worldsim said who
+        holds that tick and each of them that is a member has sent its event (or HOLD_WAIT_S
         passed: a lost sample must not stall the team). True without holds."""
-        tick = min(ev.tick for ev in evs)
-        if not self.holds or tick < 0:
+        ticks = [ev.tick for ev in evs if ev.tick >= 0]  # -1: no tick said, nothing to wait for
+        if not self.holds or not ticks:
             return True
+        tick = min(ticks)
         if now - self._deferred[1] >= HOLD_WAIT_S:
-            if tick not in self._held:
+            if tick not in self._held:  # counted once: the tick is remembered as waited for
                 self.drops["held_wait_over"] += 1
+                self._held[tick] = ()
             return True
         held = self._held.get(tick)
         if held is None:

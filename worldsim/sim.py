@@ -313,6 +313,8 @@ class _Process:
                 break
             if self.paused:
                 was_paused = True
+                if lockstep and self.live:  # the tick does not move, its answers still come
+                    self.publish_held(eng.waiting_for(self.live))
                 stop.wait(0.005)
                 continue
             now = time.monotonic()

@@ -699,6 +699,20 @@ def test_the_events_of_one_tick_form_the_same_stage_whichever_comes_first(world)
     assert late.input.digest() == got[0] and s.drops["held_wait_over"] == 1
 
 
+def test_an_event_naming_no_tick_does_not_cut_the_wait_for_a_ticks_holders(world):
+    """An event without a tick (-1) among the waiting ones: the tick of the others still
+    waits for worldsim's Held (it used to count as the earliest tick and end the wait)."""
+    s = started(world)
+    s.holds = True
+    s.on_pose(pose(1, vertex="d12", x=3.6, y=2.0, tick=2), 0.9, 1)
+    s.on_pose(pose(2, vertex="s2", x=7.3, y=2.0, tick=2), 0.9, 2)
+    assert stages(s.on_event(Event("2", 2, 1, 1, "failed", "s2", qpos(7.3), qpos(2.0),
+                                   reason="door closed", door="d23", tick=2), 1.0, 2)) == []
+    assert stages(s.on_event(Event("1", 1, 1, 1, "done", "s3", 0, 0), 1.01, 1)) == []
+    (ns,) = stages(s.on_held(Held("worldsim", 2, (2,)), 1.02))
+    assert ns.reason == "failed" and s.drops["event_vertex_mismatch"] == 1
+
+
 def test_without_holds_the_first_event_of_a_tick_forms_the_stage_as_before(world):
     _, (a,) = _same_tick(world, (2, 1), holds=False)
     _, (b,) = _same_tick(world, (1, 2), holds=False)
