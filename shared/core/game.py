@@ -30,10 +30,9 @@ in docs/protocol.md.
 from __future__ import annotations
 
 from collections import Counter
-from dataclasses import dataclass
-from typing import Sequence
+from typing import NamedTuple, Sequence
 
-from shared.core.actions import Action, WAIT
+from shared.core.actions import W, WAIT, Action
 from shared.core.model import INF, Model
 from shared.core.quant import q
 from shared.core.world import Point
@@ -45,8 +44,7 @@ FREE_MOVES = ("useful", "all")  # which free (zero-energy) moves are admissible;
 Profile = tuple[int, ...]  # per robot, the index of its action in its option list
 
 
-@dataclass(frozen=True, slots=True)
-class Option:
+class Option(NamedTuple):
     """One admissible action of one robot with its own cost terms."""
 
     action: Action
@@ -79,23 +77,27 @@ class StageGame:
         self.unexplored = unexplored
         self.reward = model.world.params.reward
         self.R = q(self.reward)
-        results = sorted({model.result(v, a) for v in self.vertices for a in model.actions(v)})
+        acts_of = model.actions
+        results = sorted({v if a.op == W else a.target for v in set(self.vertices)
+                          for a in acts_of(v)})  # every x^{n+1} of model.result
         dmin = dict(zip(results, model.dmin(unexplored, results)))
         options: list[tuple[Option, ...]] = []
         bans = tuple(banned) or (-1,) * len(self.vertices)
+        useful = free_moves == "useful"
         for v, p, ban in zip(self.vertices, self.positions, bans):
+            dv = dmin[v]
             opts = []
-            for a in model.actions(v):
-                if not a.is_wait and a.target == ban:
+            for a, e in zip(acts_of(v), model.energies(v, p, energy)):
+                if a.op == W:  # x^{n+1} = v, no energy
+                    if dv != INF:
+                        opts.append(Option(a, 0, dv, v if v in unexplored else -1))
                     continue
-                x1 = model.result(v, a)
+                x1 = a.target
                 d = dmin[x1]
-                if d == INF:
+                if x1 == ban or d == INF:
                     continue
-                e = model.energy(v, a, p, energy)
                 claim = x1 if x1 in unexplored else -1
-                if (not a.is_wait and e == 0 and free_moves == "useful" and claim < 0
-                        and not d < dmin[v]):
+                if e == 0 and useful and claim < 0 and not d < dv:
                     continue  # a free move that neither explores nor gets closer (see above)
                 opts.append(Option(a, e, d, claim))
             if not opts:
@@ -103,8 +105,8 @@ class StageGame:
             options.append(tuple(opts))
         self.options: tuple[tuple[Option, ...], ...] = tuple(options)
         # the same numbers as plain tuples, for the solvers' inner loops
-        self.cost_of = tuple(tuple(o.energy + o.dist for o in row) for row in options)
-        self.wait_of = tuple(tuple(1 if o.action.is_wait else 0 for o in row) for row in options)
+        self.cost_of = tuple(tuple([o.energy + o.dist for o in row]) for row in options)
+        self.wait_of = tuple(tuple([1 if o.action.op == W else 0 for o in row]) for row in options)
         self.claim_of = tuple(tuple(o.claim for o in row) for row in options)
 
     @property

@@ -153,6 +153,8 @@ class Model:
             self.beliefs.update(beliefs)
         self.hysteresis = hysteresis
         self._dmin_memos: dict[frozenset[int], dict[int, int]] = {}  # Model.dmin
+        self._ends: dict[tuple[int, Action], tuple] = {}  # Model._end_of
+        self._energy_rows: dict[int, tuple] = {}  # Model.energies
         self.goal = tuple(self.index[g] for g in world.goal)
         self.centres: tuple[Point, ...] = tuple(s.centre for s in world.sectors) + tuple(
             d.centre for d in world.doors)
@@ -301,19 +303,28 @@ class Model:
 
     def end_point(self, v: int, a: Action, p: Point) -> Point:
         """Where the straight drive of action a from p ends (reconstruction semantics)."""
-        if a.is_wait:
-            return Point(p[0], p[1])
-        if a.op == FD:
-            d = self.door_of(a.target)
-            dx, dy = p[0] - d.cx, p[1] - d.cy
-            L = math.hypot(dx, dy)
-            if L <= d.radius:
-                return Point(p[0], p[1])
-            return Point(d.cx + d.radius * dx / L, d.cy + d.radius * dy / L)
-        if a.op == TD:
-            return self._exit[(v, a.target)]
-        wall = self._walls[(v, a.target)]
-        return wall.nearest(p, self.world.params.portal_clearance)
+        kind, g = self._end_of(v, a)
+        return Point(*_drive_end(kind, g, p[0], p[1]))
+
+    def _end_of(self, v: int, a: Action) -> tuple:
+        """How action a's straight drive from v ends, as `_drive_end` takes it: FindDoor
+        at the door's rim towards the robot (where it is, inside the disc), TraverseDoor
+        at the exit point, GoTo at the shared wall's point nearest the robot, kept
+        portal_clearance from the wall's ends; Wait where it is."""
+        end = self._ends.get((v, a))
+        if end is None:
+            if a.is_wait:
+                end = (_STAY, None)
+            elif a.op == FD:
+                d = self.door_of(a.target)
+                end = (_DISC, (d.cx, d.cy, d.radius))
+            elif a.op == TD:
+                end = (_POINT, tuple(self._exit[(v, a.target)]))
+            else:
+                w = self._walls[(v, a.target)]
+                end = (_WALL, (w.axis == "h", w.at, *w.span(self.world.params.portal_clearance)))
+            self._ends[(v, a)] = end
+        return end
 
     def exit_point(self, dv: int, sv: int) -> Point:
         """The point of door dv's rim on sector sv's side, on the door's normal."""
@@ -339,6 +350,27 @@ class Model:
         if mode == "graph":
             return e.weight
         return q((self.drive(v, a, p) if length is None else length) * e.factor)
+
+    def energies(self, v: int, p: Point, mode: str = "physical") -> list[int]:
+        """`energy` of every action of `actions(v)` from p, in that order: the stage
+        game's inner loop, one pass with the edges and end geometry looked up once."""
+        rows = self._energy_rows.get(v)
+        if rows is None:
+            rows = self._energy_rows[v] = tuple(
+                (0.0, 0, None) if a.is_wait else
+                (self.edges[(v, a.target)].factor, self.edges[(v, a.target)].weight,
+                 self._end_of(v, a)) for a in self.actions(v))
+        if mode == "graph":
+            return [w for _, w, _ in rows]
+        px, py = p[0], p[1]
+        out = []
+        for factor, _, end in rows:
+            if end is None:
+                out.append(0)
+            else:
+                ex, ey = _drive_end(end[0], end[1], px, py)
+                out.append(q(math.hypot(ex - px, ey - py) * factor))
+        return out
 
     def label(self, v: int, a: Action) -> str:
         """The paper's notation: FD(D3,4), TD(D3,4,S3), GT(S7), W()."""
@@ -374,3 +406,24 @@ class Model:
         if prev is not None and self.is_door(prev):
             return prev
         return None
+
+
+_STAY, _DISC, _POINT, _WALL = range(4)  # how a straight drive ends (Model._end_of)
+
+
+def _drive_end(kind: int, g, px: float, py: float) -> tuple[float, float]:
+    """The end of a straight drive from (px, py): the one geometry of end points and
+    energies (Model._end_of says which kind and its parameters)."""
+    if kind == _DISC:
+        cx, cy, r = g
+        dx, dy = px - cx, py - cy
+        L = math.hypot(dx, dy)
+        if L <= r:
+            return px, py
+        return cx + r * dx / L, cy + r * dy / L
+    if kind == _POINT:
+        return g
+    if kind == _WALL:
+        h, at, lo, hi = g
+        return (min(max(px, lo), hi), at) if h else (at, min(max(py, lo), hi))
+    return px, py

@@ -116,12 +116,17 @@ class Wall(NamedTuple):
 
     def nearest(self, p: Point, clearance: float) -> Point:
         """The point of the wall nearest p, kept `clearance` from its ends."""
-        lo, hi = self.lo + clearance, self.hi - clearance
-        if lo > hi:
-            lo = hi = (self.lo + self.hi) / 2.0
+        lo, hi = self.span(clearance)
         if self.axis == "h":
             return Point(min(max(p[0], lo), hi), self.at)
         return Point(self.at, min(max(p[1], lo), hi))
+
+    def span(self, clearance: float) -> tuple[float, float]:
+        """The part of the wall `clearance` from its ends (its midpoint if too short)."""
+        lo, hi = self.lo + clearance, self.hi - clearance
+        if lo > hi:
+            lo = hi = (self.lo + self.hi) / 2.0
+        return lo, hi
 
     def contains(self, p: Point, tol: float = 1e-9) -> bool:
         along, across = (p[0], p[1]) if self.axis == "h" else (p[1], p[0])
