@@ -122,8 +122,12 @@ class Ros2Body:
 
             node.announce(rc.scan_topic, ros2.LASER_SCAN)
             node.announce(rc.pose_topic, self.pose_type)
-            self.s.declare_subscriber(ns + "**", inbox.sink("ros"),
-                                      allowed_origin=zenoh.Locality.REMOTE)
+            # a tick is the Clock (when it changed), the LaserScan, then the pose, in
+            # that order: only the pose completes a scan, so only it wakes the loop
+            pose_key = node.key(rc.pose_topic, self.pose_type)
+            self.s.declare_subscriber(ns + "**", inbox.sink(
+                "ros", quiet=lambda s: str(s.key_expr) != pose_key),
+                allowed_origin=zenoh.Locality.REMOTE)
             return
         node.subscribe(rc.scan_topic, ros2.LASER_SCAN, inbox.sink("ros-scan"))
         node.subscribe(rc.pose_topic, self.pose_type, inbox.sink("ros-pose"))

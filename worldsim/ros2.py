@@ -74,7 +74,8 @@ class RosRobots:
     # ---- out --------------------------------------------------------------------
 
     def publish_robot(self, rid: int, clock: bool = False) -> None:
-        """Robot rid's sensors of this tick (its Clock first, when asked: a join)."""
+        """Robot rid's sensors of this tick (its Clock first, when asked: a join), the
+        Odometry last: an agent on the sim clock wakes for it only (agent.ros2body)."""
         eng = self.eng
         if clock:
             self.unconfirmed.setdefault(rid, eng.tick)

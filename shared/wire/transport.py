@@ -250,8 +250,10 @@ class Inbox:
         self.overflow: dict[str, int] = {}
         self._bell = threading.Event()
 
-    def sink(self, tag: str):
-        """A callback that files each sample under `tag`."""
+    def sink(self, tag: str, quiet=None):
+        """A callback that files each sample under `tag`. `quiet(sample)` true: the
+        sample alone cannot make the loop act (the first half of a pair that comes in
+        order), so it waits for the next sample or `wait`'s timeout without a wake."""
         def put(sample) -> None:
             with self._lock:
                 if len(self._q) >= self._max:
@@ -260,7 +262,8 @@ class Inbox:
                     if self._drops is not None:
                         self._drops.drop(f"inbox_overflow:{old}")
                 self._q.append((tag, sample))
-            self._bell.set()
+            if quiet is None or not quiet(sample):
+                self._bell.set()
         return put
 
     def wait(self, timeout: float) -> None:
