@@ -149,3 +149,28 @@ def test_a_config_file_is_read_and_checked(tmp_path):
     p.write_text('{"pose_topik": "x"}')
     with pytest.raises(ValueError, match="pose_topik"):
         RosBodyConfig.load(str(p))
+
+
+def test_on_the_sim_clock_only_the_pose_wakes_the_agent(rig):
+    """Against worldsim --ros2 a tick is Clock, LaserScan, Odometry on one subscriber:
+    the first two are filed without a wake, the Odometry (it completes the scan) rings."""
+    world, router = rig["world"], rig["router"]
+    rc = RosBodyConfig(namespace="/robot2", connect=rig["body"].rc.connect, sim_clock=True)
+    cfg = AgentConfig(robot=2, zenoh=ZenohArgs(team="t"), body="ros2", ros=rc)
+    body, inbox = Ros2Body(cfg, Model(world), rig["team"], DropCounter()), Inbox()
+    body.declare(inbox)
+    sim = ros2.Node(router, 0, "/robot2", "worldsim")
+    scan_pub, odom_pub = sim.publisher("scan", ros2.LASER_SCAN), sim.publisher("odom", ros2.ODOMETRY)
+    time.sleep(0.3)  # the subscription reaches the router
+    try:
+        router.put(ros2.sim_key(0, "/robot2", "clock"), b"any")
+        scan_pub.put(ros2.laser_scan(1.0, "laser", [1.0] * 8, 4.0))
+        assert _wait(lambda: len(list(inbox._q)) == 2)
+        assert not inbox._bell.is_set()
+        p = world.robots[1].position
+        odom_pub.put(ros2.odometry(1.0, "map", "base", p[0], p[1], 0.0))
+        assert _wait(inbox._bell.is_set)
+        assert [str(s.key_expr).rsplit("/", 3)[1] for _, s in inbox.drain()][1:] == ["scan", "odom"]
+    finally:
+        sim.close()
+        body.close()

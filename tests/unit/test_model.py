@@ -17,6 +17,7 @@ from shared.core.quant import q
 from shared.core.world import Point
 from shared.core.worldfile import load_world
 from shared.core.worldgen import generate
+from tests import game_reference as ref
 
 PAPER = load_world("paper-office")
 M = Model(PAPER)
@@ -267,23 +268,6 @@ def test_energy_is_length_times_factor_or_the_graph_weight():
     assert M.energy(v("s8"), g, Point(1.5, 5.8)) == q(3.8)
 
 
-def _end_by_the_formulas(m: Model, v: int, a: Action, p: Point) -> Point:
-    """The end points as the paper's reconstruction states them, one operator at a time
-    (the code before Model._end_of), for the bit-for-bit comparison below."""
-    if a.is_wait:
-        return Point(p[0], p[1])
-    if a.op == FD:
-        d = m.door_of(a.target)
-        dx, dy = p[0] - d.cx, p[1] - d.cy
-        L = math.hypot(dx, dy)
-        if L <= d.radius:
-            return Point(p[0], p[1])
-        return Point(d.cx + d.radius * dx / L, d.cy + d.radius * dy / L)
-    if a.op == TD:
-        return m.exit_point(v, a.target)
-    return m._walls[(v, a.target)].nearest(p, m.world.params.portal_clearance)
-
-
 @pytest.mark.parametrize("world", [PAPER, generate(rooms=14, seed=3, robots=4),
                                    generate(rooms=25, seed=8, robots=6)], ids=["paper", "14", "25"])
 def test_end_points_and_energies_are_the_formulas_bit_for_bit(world):
@@ -300,11 +284,7 @@ def test_end_points_and_energies_are_the_formulas_bit_for_bit(world):
             p = Point(c[0] + rng.uniform(-3.0, 3.0), c[1] + rng.choice(
                 [rng.uniform(-3.0, 3.0), rng.uniform(-0.2, 0.2), 0.0]))
             for a in acts:
-                assert m.end_point(vtx, a, p) == _end_by_the_formulas(m, vtx, a, p)
+                assert m.end_point(vtx, a, p) == ref.end_point(m, vtx, a, p)
             for mode in ("physical", "graph"):
                 assert m.energies(vtx, p, mode) == [m.energy(vtx, a, p, mode) for a in acts]
-                d = _end_by_the_formulas
-                assert m.energies(vtx, p, mode) == [
-                    0 if a.is_wait else m.edges[(vtx, a.target)].weight if mode == "graph"
-                    else q(math.hypot(d(m, vtx, a, p)[0] - p[0], d(m, vtx, a, p)[1] - p[1])
-                           * m.edges[(vtx, a.target)].factor) for a in acts]
+                assert m.energies(vtx, p, mode) == [ref.energy(m, vtx, a, p, mode) for a in acts]

@@ -70,26 +70,15 @@ def test_an_inbox_is_bounded_drops_the_oldest_and_counts_it():
 
 
 def test_a_quiet_sample_waits_in_the_inbox_without_waking_the_loop():
-    """The ROS body's tick: Clock and LaserScan are filed quietly, the pose wakes the
-    loop (blocked in `wait` meanwhile), which then drains all three in their order."""
-    import threading
-    import time
-
+    """The ROS body's tick: Clock and LaserScan are filed quietly (the loop's bell stays
+    silent), the pose rings it, and the loop drains all three in their order."""
     from shared.wire.transport import Inbox
 
-    box, woke = Inbox(), threading.Event()
+    box = Inbox()
     put = box.sink("ros", quiet=lambda s: s != "pose")
-
-    def loop() -> None:
-        box.wait(30.0)
-        woke.set()
-
-    t = threading.Thread(target=loop, daemon=True)
-    t.start()
-    time.sleep(0.1)  # the loop is waiting
     put("clock")
     put("scan")
-    assert not woke.wait(0.3)  # filed, no wake
+    assert not box._bell.is_set()
     put("pose")
-    assert woke.wait(5.0)
+    assert box._bell.is_set()
     assert [x for _, x in box.drain()] == ["clock", "scan", "pose"]
