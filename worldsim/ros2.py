@@ -43,11 +43,15 @@ class RosRobots:
         self.p, self.eng, self.s = proc, proc.engine, session
         ros2.warm()
         self.nodes, self.scan_pub, self.odom_pub, self.clock_pub = {}, {}, {}, {}
+        self.sensors: dict[int, ros2.Sensors] = {}
         self.by_key: dict[str, tuple[int, str]] = {}  # key -> (robot, "cmd" | "ack")
         for i, rid in enumerate(self.eng.robot_ids):
             ns = namespace(rid)
             n = ros2.Node(session, domain, ns, "worldsim", humble, node_id=i + 1)
             self.nodes[rid] = n
+            rays = len(self.eng.physics.ranges(rid))
+            self.sensors[rid] = ros2.Sensors(f"robot{rid}/base_scan", "map", f"robot{rid}/base_link",
+                                             rays, self.eng.cfg.sensor_range, self.eng.tick_dt)
             self.scan_pub[rid] = n.publisher("scan", ros2.LASER_SCAN, express=False)
             self.odom_pub[rid] = n.publisher("odom", ros2.ODOMETRY, express=False)
             n.announce("cmd_vel", ros2.TWIST)
@@ -84,10 +88,9 @@ class RosRobots:
         x, y, th = eng.physics.pose(rid)
         vel, om = eng.physics.velocity(rid)
         t, rng = eng.t, eng.physics.ranges(rid)
-        self.scan_pub[rid].put(ros2.laser_scan(t, f"robot{rid}/base_scan", rng,
-                                               eng.cfg.sensor_range, scan_time=eng.tick_dt))
-        self.odom_pub[rid].put(ros2.odometry(t, "map", f"robot{rid}/base_link", x, y, th,
-                                             vel, om))
+        sensors = self.sensors[rid]
+        self.scan_pub[rid].put(sensors.fill_scan(t, rng))
+        self.odom_pub[rid].put(sensors.fill_odom(t, x, y, th, vel, om))
 
     def publish_tick(self) -> None:
         """/clock; every robot's Clock if what it says changed; every robot's sensors."""

@@ -40,7 +40,7 @@ __all__ = ["LASER_SCAN", "ODOMETRY", "POSE_COV", "TWIST", "CLOCK", "TYPES", "typ
            "dds_name", "type_hash", "fq_name", "mangle", "data_key", "qos_string", "node_token",
            "entity_token", "pack_attachment", "parse_attachment", "encode", "decode",
            "parse_token", "sim_key", "Node", "NO_HASH", "ADMIN", "stamp", "stamp_ns", "laser_scan",
-           "odometry", "pose_cov", "twist", "clock", "planar_pose", "warm", "RosBodyConfig",
+           "odometry", "pose_cov", "twist", "clock", "planar_pose", "Sensors", "warm", "RosBodyConfig",
            "to_world", "TICK_HZ", "stamp_tick"]
 
 LASER_SCAN = "sensor_msgs/msg/LaserScan"
@@ -338,6 +338,38 @@ def twist(vel: float, omega: float):
 
 def clock(t: float):
     return typestore().types[CLOCK](clock=stamp(t))
+
+
+class Sensors:
+    """One robot's LaserScan and Odometry, built once by `laser_scan` and `odometry` and
+    refilled every tick in place: the same message (and so the same CDR) as building it
+    anew, without the ~20 objects a tick that costs (a simulator publishes these for
+    every robot at every tick)."""
+
+    def __init__(self, scan_frame: str, odom_frame: str, child: str, n_rays: int,
+                 range_max: float, scan_time: float):
+        self.scan = laser_scan(0.0, scan_frame, [0.0] * n_rays, range_max, scan_time=scan_time)
+        self.odom = odometry(0.0, odom_frame, child, 0.0, 0.0, 0.0)
+
+    def fill_scan(self, t: float, ranges):
+        _restamp(self.scan.header.stamp, t)
+        self.scan.ranges[:] = ranges
+        return self.scan
+
+    def fill_odom(self, t: float, x: float, y: float, theta: float, vel: float, omega: float):
+        o = self.odom
+        _restamp(o.header.stamp, t)
+        p = o.pose.pose
+        p.position.x, p.position.y = x, y
+        p.orientation.z, p.orientation.w = math.sin(theta / 2), math.cos(theta / 2)
+        o.twist.twist.linear.x, o.twist.twist.angular.z = vel, omega
+        return o
+
+
+def _restamp(st, t: float) -> None:
+    """`st` (builtin_interfaces/Time) set to what `stamp(t)` builds."""
+    ns = round(t * 1e9)
+    st.sec, st.nanosec = ns // 10**9, ns % 10**9
 
 
 def planar_pose(msg) -> tuple[float, float, float, int]:

@@ -100,3 +100,22 @@ def test_a_robots_ros_settings_name_the_bad_field_and_the_fix(field, value, says
                                   namespace="/robot2")
     assert (ok.connect, ok.map_to_world, ok.namespace) == (("tcp/10.0.0.2:7447",), (1, 2, 0),
                                                            "/robot2")
+
+
+def test_refilled_sensor_messages_are_the_messages_built_anew():
+    """worldsim refills one LaserScan and one Odometry a robot every tick: each refill
+    serialises to the bytes of the message built from scratch with the same values."""
+    import math
+    import random
+
+    rng = random.Random(3)
+    sensors = ros2.Sensors("robot4/base_scan", "map", "robot4/base_link", 8, 4.0, 0.05)
+    for _ in range(50):
+        t = rng.choice([0.0, rng.uniform(0, 1e5), 12.349999999])
+        rays = [rng.choice([rng.uniform(0, 4), 4.0, 0.0]) for _ in range(8)]
+        x, y, th = rng.uniform(-50, 50), rng.uniform(-50, 50), rng.uniform(-math.pi, math.pi)
+        v, w = rng.uniform(-1, 1), rng.uniform(-3, 3)
+        assert ros2.encode(sensors.fill_scan(t, rays), ros2.LASER_SCAN) == ros2.encode(
+            ros2.laser_scan(t, "robot4/base_scan", rays, 4.0, scan_time=0.05), ros2.LASER_SCAN)
+        assert ros2.encode(sensors.fill_odom(t, x, y, th, v, w), ros2.ODOMETRY) == ros2.encode(
+            ros2.odometry(t, "map", "robot4/base_link", x, y, th, v, w), ros2.ODOMETRY)
