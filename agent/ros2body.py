@@ -39,10 +39,11 @@ def fold_rays(ranges, angle_min: float, increment: float, range_min: float,
     """8 rangers (bearing k*45 deg, counter-clockwise from the heading) from any scan:
     each the nearest valid ray within `window` of its bearing (always the ray nearest
     its bearing); invalid rays (NaN, inf, outside [range_min, range_max]) read `cap`."""
+    ranges = ranges.tolist() if hasattr(ranges, "tolist") else [float(r) for r in ranges]
     n = len(ranges)
     if n == N_RANGERS and angle_min == 0.0 and window == 0.0 and offset == 0.0 and \
             abs(increment - 2.0 * math.pi / N_RANGERS) < 1e-6:  # one ray a ranger (worldsim)
-        return tuple(min(float(r), cap) if math.isfinite(r) and range_min <= r <= range_max
+        return tuple(min(r, cap) if math.isfinite(r) and range_min <= r <= range_max
                      else cap for r in ranges)
     out = []
     for k in range(N_RANGERS):
@@ -56,7 +57,7 @@ def fold_rays(ranges, angle_min: float, increment: float, range_min: float,
             for i in idx:
                 j = i % n if abs(increment * n - 2 * math.pi) < 1e-3 else i
                 if 0 <= j < n:
-                    r = float(ranges[j])
+                    r = ranges[j]
                     if math.isfinite(r) and range_min <= r <= range_max:
                         best = min(best, max(0.0, r - offset))
         out.append(min(best, cap))
