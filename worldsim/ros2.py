@@ -50,8 +50,9 @@ class RosRobots:
             n = ros2.Node(session, domain, ns, "worldsim", humble, node_id=i + 1)
             self.nodes[rid] = n
             rays = len(self.eng.physics.ranges(rid))
-            self.sensors[rid] = ros2.Sensors(f"robot{rid}/base_scan", "map", f"robot{rid}/base_link",
-                                             rays, self.eng.cfg.sensor_range, self.eng.tick_dt)
+            self.sensors[rid] = ros2.Sensors(
+                f"robot{rid}/base_scan", "map", f"robot{rid}/base_link", rays,
+                self.eng.cfg.sensor_range, self.eng.tick_dt)
             self.scan_pub[rid] = n.publisher("scan", ros2.LASER_SCAN, express=False)
             self.odom_pub[rid] = n.publisher("odom", ros2.ODOMETRY, express=False)
             n.announce("cmd_vel", ros2.TWIST)

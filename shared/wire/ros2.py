@@ -40,8 +40,8 @@ __all__ = ["LASER_SCAN", "ODOMETRY", "POSE_COV", "TWIST", "CLOCK", "TYPES", "typ
            "dds_name", "type_hash", "fq_name", "mangle", "data_key", "qos_string", "node_token",
            "entity_token", "pack_attachment", "parse_attachment", "encode", "decode",
            "parse_token", "sim_key", "Node", "NO_HASH", "ADMIN", "stamp", "stamp_ns", "laser_scan",
-           "odometry", "pose_cov", "twist", "clock", "planar_pose", "Sensors", "warm", "RosBodyConfig",
-           "to_world", "TICK_HZ", "stamp_tick"]
+           "odometry", "pose_cov", "twist", "clock", "planar_pose", "Sensors", "warm",
+           "RosBodyConfig", "to_world", "TICK_HZ", "stamp_tick"]
 
 LASER_SCAN = "sensor_msgs/msg/LaserScan"
 ODOMETRY = "nav_msgs/msg/Odometry"

@@ -160,7 +160,8 @@ def test_on_the_sim_clock_only_the_pose_wakes_the_agent(rig):
     body, inbox = Ros2Body(cfg, Model(world), rig["team"], DropCounter()), Inbox()
     body.declare(inbox)
     sim = ros2.Node(router, 0, "/robot2", "worldsim")
-    scan_pub, odom_pub = sim.publisher("scan", ros2.LASER_SCAN), sim.publisher("odom", ros2.ODOMETRY)
+    scan_pub = sim.publisher("scan", ros2.LASER_SCAN)
+    odom_pub = sim.publisher("odom", ros2.ODOMETRY)
     time.sleep(0.3)  # the subscription reaches the router
     try:
         router.put(ros2.sim_key(0, "/robot2", "clock"), b"any")

@@ -1,6 +1,7 @@
 """The stage game's one-pass options equal the one-action-at-a-time reference bit for
-bit: bans, free moves (robots where an action ends) kept or not, both energy modes, closed-door beliefs, failed edges,
-robots inside door discs, on walls and far outside their sector."""
+bit: bans, free moves (robots where an action ends) kept or not, both energy modes,
+closed-door beliefs, failed edges, robots inside door discs, on walls and far outside
+their sector."""
 
 from __future__ import annotations
 
