@@ -153,8 +153,7 @@ class Model:
             self.beliefs.update(beliefs)
         self.hysteresis = hysteresis
         self._dmin_memos: dict[frozenset[int], dict[int, int]] = {}  # Model.dmin
-        self._ends: dict[tuple[int, Action], tuple] = {}  # Model._end_of
-        self._energy_rows: dict[int, tuple] = {}  # Model.energies
+        self._ends, self._energy_rows = {}, {}  # per (vertex, action) / vertex: _end_of, energies
         self.goal = tuple(self.index[g] for g in world.goal)
         self.centres: tuple[Point, ...] = tuple(s.centre for s in world.sectors) + tuple(
             d.centre for d in world.doors)
