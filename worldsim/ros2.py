@@ -53,12 +53,13 @@ class RosRobots:
             self.sensors[rid] = ros2.Sensors(
                 f"robot{rid}/base_scan", "map", f"robot{rid}/base_link", rays,
                 self.eng.cfg.sensor_range, self.eng.tick_dt)
-            self.scan_pub[rid] = n.publisher("scan", ros2.LASER_SCAN, express=False)
-            self.odom_pub[rid] = n.publisher("odom", ros2.ODOMETRY, express=False)
+            self.scan_pub[rid] = n.publisher("scan", ros2.LASER_SCAN)
+            self.odom_pub[rid] = n.publisher("odom", ros2.ODOMETRY)
             n.announce("cmd_vel", ros2.TWIST)
             self.by_key[n.key("cmd_vel", ros2.TWIST)] = (rid, "cmd")
             self.by_key[ros2.sim_key(domain, ns, "ack")] = (rid, "ack")
-            self.clock_pub[rid] = session.declare_publisher(ros2.sim_key(domain, ns, "clock"))
+            self.clock_pub[rid] = session.declare_publisher(ros2.sim_key(domain, ns, "clock"),
+                                                            express=True)
         # every robot's cmd_vel and acks through one subscriber, in the order they came
         import zenoh
 
@@ -67,7 +68,7 @@ class RosRobots:
         self.sub = session.declare_subscriber(f"{domain}/*/**", self.inbox.sink("ros"),
                                               allowed_origin=zenoh.Locality.REMOTE)
         self.time_node = ros2.Node(session, domain, "/", "worldsim_clock", humble, node_id=0)
-        self.time_pub = self.time_node.publisher("/clock", ros2.CLOCK, express=False)
+        self.time_pub = self.time_node.publisher("/clock", ros2.CLOCK)
         self.announced: tuple | None = None  # the Clock contents last sent to all
         # robots not yet known to hold the newest Clock: the tick it was first sent at (it
         # is sent again every tick until a Twist of that tick or later shows it arrived;

@@ -159,7 +159,7 @@ def decode(payload: bytes, ros_type: str):
 class _Publisher:
     """One rmw_zenoh publisher: its key, its MP token, its GID and sequence numbers."""
 
-    def __init__(self, node: "Node", fq: str, ros_type: str, entity_id: int, express: bool):
+    def __init__(self, node: "Node", fq: str, ros_type: str, entity_id: int):
         self.ros_type, self.fq = ros_type, fq
         self.key = data_key(node.domain, fq, ros_type, node.humble)
         self.gid = os.urandom(16)
@@ -167,7 +167,7 @@ class _Publisher:
         import zenoh
 
         self._pub = node.session.declare_publisher(
-            self.key, encoding="application/cdr", express=express,
+            self.key, encoding="application/cdr", express=True,
             congestion_control=zenoh.CongestionControl.BLOCK)
         self._token = node.session.liveliness().declare_token(entity_token(
             node.domain, node.zid, node.node_id, entity_id, "MP", node.namespace, node.name,
@@ -216,11 +216,8 @@ class Node:
     def topic(self, topic: str) -> str:
         return fq_name(self.namespace, topic)
 
-    def publisher(self, topic: str, ros_type: str, express: bool = True) -> _Publisher:
-        """express: sent at once, never batched with other samples (a command); a
-        simulator's per-tick streams leave it off so one tick's samples to a robot share
-        a batch (same priority, so their order holds)."""
-        pub = _Publisher(self, self.topic(topic), ros_type, self._entity_id(), express)
+    def publisher(self, topic: str, ros_type: str) -> _Publisher:
+        pub = _Publisher(self, self.topic(topic), ros_type, self._entity_id())
         self._ents.append(pub)
         return pub
 
