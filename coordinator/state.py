@@ -686,7 +686,12 @@ class CoordinatorState:
     def _restage(self, reason: str, now: float, sender: Event | None = None,
                  others: frozenset[int] = frozenset()) -> list[Output]:
         """The next stage; `sender` the event that forms it, `others` the robots whose
-        events of the same tick it takes in too (they finished their operators as well)."""
+        events of the same tick it takes in too (they finished their operators as well).
+        None after the end: an event that was still waiting (for its tick's Held, say)
+        when a pose visited the last goal sector forms nothing."""
+        if self.ended:
+            self._deferred = None
+            return []
         if self._deferred is not None:
             if self._deferred[0]:  # events of the old stage that lost the race
                 self.drops["event_stale"] += len(self._deferred[0])

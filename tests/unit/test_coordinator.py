@@ -723,3 +723,19 @@ def test_a_held_sample_not_from_worldsim_is_dropped(world):
     s = started(world)
     s.holds = True
     assert s.on_held(Held("2", 2, (1, 2)), 1.0) == [] and s.drops["held_foreign"] == 1
+
+
+def test_no_stage_after_the_end_from_an_event_still_waiting_for_its_tick(world):
+    """Lockstep with holds: an event waits for worldsim's Held of its tick while another
+    robot's pose of that tick visits the last goal sector (the run is complete); the Held
+    that follows must not form a stage after the end (it did in 1 of ~10 runs of the
+    paper office: a last, bookkeeping stage 18)."""
+    s = started(world)
+    s.holds = True
+    s.on_pose(pose(1, vertex="d12", x=3.6, y=2.0, tick=2), 0.9, 1)
+    assert stages(s.on_event(Event("1", 1, 1, 1, "done", "d12", qpos(3.6), qpos(2.0),
+                                   tick=2), 1.0, 1)) == []
+    outs = s.on_pose(pose(2, vertex="s3", x=9.0, y=2.0, tick=2), 1.01, 2)
+    assert [o.end.status for o in outs if isinstance(o, RunEnd)] == [COMPLETE]
+    assert s.on_held(Held("worldsim", 2, (1,)), 1.02) == []
+    assert s.on_tick(1.0 + 2 * HOLD_WAIT_S) == [] and s.next_stage == 2
