@@ -398,11 +398,13 @@ class Team:
     def world_robot(self, ident: int) -> dict:
         return next(r for r in self.world_state()["robots"] if r["id"] == ident)
 
-    def put(self, key: str, payload: bytes, sign: bool = True, as_role: str | None = None) -> None:
+    def put(self, key: str, payload: bytes, sign: bool = True, as_role: str | None = None,
+            **kw) -> None:
         """Publish on `key`; signed (for every reader) as `as_role`, else as the role that
-        owns the key, unless `sign` is False or the team runs without keys."""
+        owns the key, unless `sign` is False or the team runs without keys. `kw` go to
+        Zenoh's put (e.g. congestion_control)."""
         self.session.put(key, payload, attachment=self.attachment(key, payload, as_role)
-                         if sign else None)
+                         if sign else None, **kw)
 
     def attachment(self, key: str, payload: bytes, as_role: str | None = None) -> bytes | None:
         """The attachment a member of role `as_role` (default: the key's owner) would send."""

@@ -9,6 +9,7 @@ from __future__ import annotations
 import threading
 
 import pytest
+import zenoh
 
 from shared.wire import keys
 from shared.wire.messages import Cmd, Control, encode
@@ -33,8 +34,8 @@ def _flood(team: Team, key: str, payload: bytes, kind: str, n: int = N) -> dict:
             seen[0] += 1
 
     team.subscribe(key, probe)
-    for _ in range(n):
-        team.put(key, payload, sign=False)
+    for _ in range(n):  # blocking: a burst our own Zenoh drops never reaches worldsim
+        team.put(key, payload, sign=False, congestion_control=zenoh.CongestionControl.BLOCK)
     team.wait_for(lambda: seen[0] >= n, 20, f"the probe to see every flooded {kind}")
     names = (f"{kind}:auth", f"inbox_overflow:{kind}")
     ws = team.wait_for(lambda: (lambda st: st if _count(st["drops"], *names) >= n else None)(
