@@ -107,7 +107,7 @@ class StageGame:
         # the same numbers as plain tuples, for the solvers' inner loops
         self.cost_of = tuple(tuple([o.energy + o.dist for o in row]) for row in options)
         self.wait_of = tuple(tuple([1 if o.action.op == W else 0 for o in row]) for row in options)
-        self.claim_of = tuple(tuple(o.claim for o in row) for row in options)
+        self.claim_of = tuple(tuple([o.claim for o in row]) for row in options)
 
     @property
     def n(self) -> int:

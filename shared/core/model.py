@@ -355,10 +355,12 @@ class Model:
         game's inner loop, one pass with the edges and end geometry looked up once."""
         rows = self._energy_rows.get(v)
         if rows is None:
-            rows = self._energy_rows[v] = tuple(
-                (0.0, 0, None) if a.is_wait else
-                (self.edges[(v, a.target)].factor, self.edges[(v, a.target)].weight,
-                 self._end_of(v, a)) for a in self.actions(v))
+            built = []
+            for a in self.actions(v):
+                e = None if a.is_wait else self.edges[(v, a.target)]
+                built.append((0.0, 0, None) if e is None else
+                             (e.factor, e.weight, self._end_of(v, a)))
+            rows = self._energy_rows[v] = tuple(built)
         if mode == "graph":
             return [w for _, w, _ in rows]
         px, py = p[0], p[1]

@@ -264,8 +264,13 @@ class Node:
 
 def stamp(t: float):
     """builtin_interfaces/Time of `t` seconds (whole nanoseconds)."""
+    sec, nanosec = _sec_nsec(t)
+    return typestore().types["builtin_interfaces/msg/Time"](sec=sec, nanosec=nanosec)
+
+
+def _sec_nsec(t: float) -> tuple[int, int]:
     ns = round(t * 1e9)
-    return typestore().types["builtin_interfaces/msg/Time"](sec=ns // 10**9, nanosec=ns % 10**9)
+    return ns // 10**9, ns % 10**9
 
 
 def stamp_ns(st) -> int:
@@ -365,8 +370,7 @@ class Sensors:
 
 def _restamp(st, t: float) -> None:
     """`st` (builtin_interfaces/Time) set to what `stamp(t)` builds."""
-    ns = round(t * 1e9)
-    st.sec, st.nanosec = ns // 10**9, ns % 10**9
+    st.sec, st.nanosec = _sec_nsec(t)
 
 
 def planar_pose(msg) -> tuple[float, float, float, int]:
