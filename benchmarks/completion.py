@@ -4,7 +4,10 @@ Run `python benchmarks/completion.py` (the full sweep: offices `nashteam worldge
 {6, 12, 20} --seed {1..4} --robots K`, K in {2, 4, 6, 8}, plus the paper office with 3
 robots; every run `nashteam run WORLD --timeout 300`, real processes, one team at a time)
 or `--quick` (3 worlds); `--rooms`, `--seeds`, `--teams` and `--sim-seed` sweep other
-offices than these (worlds the project was not tuned on; written as completion-custom.*).
+offices than these (worlds the project was not tuned on; written as completion-custom.*),
+and `--same-sector` (every team starts in one room and leaves it through its doors),
+`--back-door P` (rooms with a second door: loops), `--planner`, `--rtf` (worldsim paced,
+not in lockstep) and `--body ros2` take the sweep beyond the default offices and runs.
 Per run it records the physical outcome (status and unreachable
 set from the coordinator's summary), the simulated completion time, stages, failed stages
 and wall time, and compares them with the expected outcome: the logical simulator
@@ -82,13 +85,19 @@ class Cell:
         return self.sim_s / self.logical_s
 
 
-def make_world(kind: str, rooms: int, seed: int, robots: int, folder: Path) -> Path | None:
+def make_world(kind: str, rooms: int, seed: int, robots: int, folder: Path,
+               same_sector: bool = False, back_door: float | None = None) -> Path | None:
     """The world file of a cell (None when worldgen cannot place K robots)."""
     if kind == "paper":
         return Path("paper-office")
-    out = folder / f"office-{rooms}r-s{seed}-k{robots}.json"
+    flags, tag = [], ""
+    if same_sector:
+        flags, tag = ["--same-sector"], "-ss"
+    if back_door is not None:
+        flags, tag = flags + ["--back-door", f"{back_door:g}"], tag + f"-bd{back_door:g}"
+    out = folder / f"office-{rooms}r-s{seed}-k{robots}{tag}.json"
     res = subprocess.run([*NASHTEAM, "worldgen", "--rooms", str(rooms), "--seed", str(seed),
-                          "--robots", str(robots), "-o", str(out)], capture_output=True,
+                          "--robots", str(robots), *flags, "-o", str(out)], capture_output=True,
                          text=True, cwd=ROOT)
     return out if res.returncode == 0 else None
 
@@ -105,13 +114,13 @@ def expected_outcome(world_arg: str, robots: int, sim_seed: int,
 
 
 def run_cell(cell: Cell, world_arg: str, sim_seed: int, timeout: float, folder: Path,
-             planner: str = "game") -> Cell:
+             planner: str = "game", run_flags: tuple[str, ...] = ()) -> Cell:
     run_dir = folder / f"run-{Path(world_arg).stem}-k{cell.robots}-{time.time_ns()}"
     t0 = time.monotonic()
     res = subprocess.run([*NASHTEAM, "run", world_arg, "--robots", str(cell.robots),
                           "--seed", str(sim_seed), "--timeout", str(timeout), "--quiet",
                           "--no-record", "--no-report", "--run-dir", str(run_dir),
-                          "--planner", planner],
+                          "--planner", planner, *run_flags],
                          capture_output=True, text=True, cwd=ROOT, timeout=timeout + 120)
     cell.wall_s = time.monotonic() - t0
     cell.timed_out = "did not end within" in res.stderr
@@ -141,18 +150,26 @@ def sweep(args) -> list[Cell]:
     with tempfile.TemporaryDirectory(prefix="completion-") as tmp:
         folder = Path(tmp)
         for kind, rooms, seed, k in cells(args):
-            path = make_world(kind, rooms, seed, k, folder)
+            path = make_world(kind, rooms, seed, k, folder, args.same_sector, args.back_door)
             if path is None:
                 print(f"skip rooms={rooms} seed={seed} K={k}: worldgen cannot place {k} robots",
                       flush=True)
                 continue
-            status, unreach, logical = expected_outcome(str(path), k, args.sim_seed)
+            status, unreach, logical = expected_outcome(str(path), k, args.sim_seed,
+                                                        args.planner)
             cell = Cell(str(path.name if kind == "gen" else path), rooms, seed, k, status,
                         unreach, logical)
-            run_cell(cell, str(path), args.sim_seed, args.timeout, folder)
+            run_cell(cell, str(path), args.sim_seed, args.timeout, folder, args.planner,
+                     _run_flags(args))
             results.append(cell)
             print(_row(cell), flush=True)
     return results
+
+
+def _run_flags(args) -> tuple[str, ...]:
+    """`nashteam run` flags of the sweep beyond world, team, seed and planner."""
+    return ((("--rtf", f"{args.rtf:g}") if args.rtf is not None else ())
+            + (("--body", args.body) if args.body != "worldsim" else ()))
 
 
 def _hog(stop) -> None:  # a busy loop on the other core
@@ -274,6 +291,14 @@ def main() -> int:
     p.add_argument("--teams", type=int, nargs="+", default=TEAMS, help="team sizes")
     p.add_argument("--no-paper", dest="paper", action="store_false",
                    help="leave the paper office out")
+    p.add_argument("--same-sector", action="store_true",
+                   help="generated offices with every robot starting in one room")
+    p.add_argument("--back-door", type=float, default=None, metavar="P",
+                   help="generated offices' back-door probability (worldgen --back-door)")
+    p.add_argument("--planner", default="game", help="the planner of every run")
+    p.add_argument("--rtf", type=float, default=None,
+                   help="pace worldsim at this real-time factor instead of lockstep")
+    p.add_argument("--body", choices=("worldsim", "ros2"), default="worldsim")
     p.add_argument("--no-write", action="store_true")
     args = p.parse_args()
     results = sweep(args)
@@ -283,7 +308,8 @@ def main() -> int:
     if not args.no_write:
         OUT.mkdir(parents=True, exist_ok=True)
         custom = (tuple(args.rooms), tuple(args.seeds), tuple(args.teams), args.paper,
-                  args.sim_seed) != (ROOMS, SEEDS, TEAMS, True, 0)
+                  args.sim_seed, args.same_sector, args.back_door, args.planner,
+                  _run_flags(args)) != (ROOMS, SEEDS, TEAMS, True, 0, False, None, "game", ())
         name = "completion-quick" if args.quick else (
             "completion-custom" if custom else "completion")  # the default sweep's files stay
         (OUT / f"{name}.md").write_text(text)
