@@ -93,7 +93,9 @@ class StageInput:
     # team, at their last pose, and the edges on which actions timed out, with the count
     bodies: tuple[Body, ...] = ()
     blocked: tuple[tuple[str, str, int], ...] = ()  # (from vertex, to vertex, failures), sorted
-    _digest: list = field(default_factory=list, init=False, compare=False, repr=False)
+    # [canonical bytes, their digest], filled on first use: the coordinator logs, digests
+    # and sends each stage, an agent digests it in its plan and its status
+    _memo: list = field(default_factory=list, init=False, compare=False, repr=False)
 
     def __post_init__(self) -> None:
         ids = [m.robot for m in self.members]
@@ -116,8 +118,10 @@ class StageInput:
         return t
 
     def encode(self) -> bytes:
-        """Canonical bytes (msgpack array, fixed field order)."""
-        return msgpack.packb(self.astuple(), use_bin_type=True)
+        """Canonical bytes (msgpack array, fixed field order), encoded once."""
+        if not self._memo:
+            self._memo.append(msgpack.packb(self.astuple(), use_bin_type=True))
+        return self._memo[0]
 
     @classmethod
     def decode(cls, data: bytes) -> "StageInput":
@@ -159,9 +163,9 @@ class StageInput:
 
     def digest(self) -> str:
         """sha256 hex of the canonical encoding."""
-        if not self._digest:
-            self._digest.append(hashlib.sha256(self.encode()).hexdigest())
-        return self._digest[0]
+        if len(self._memo) < 2:
+            self._memo[1:] = [hashlib.sha256(self.encode()).hexdigest()]
+        return self._memo[1]
 
     @classmethod
     def initial(cls, world: World, team: str = "default", robots=None, **kw) -> "StageInput":

@@ -118,6 +118,15 @@ def test_replace_does_not_reuse_a_stale_digest():
     assert t.digest() == hashlib.sha256(t.encode()).hexdigest()
 
 
+def test_a_stage_is_encoded_once_and_digested_from_those_bytes():
+    s = StageInput.initial(PAPER)
+    assert s.encode() is s.encode()  # one encoding, whoever asks (log, digest, message)
+    assert s.encode() == msgpack.packb(s.astuple(), use_bin_type=True)
+    t = StageInput.decode(s.encode())
+    assert t.digest() == s.digest() == hashlib.sha256(s.encode()).hexdigest()
+    assert t == s and t.encode() is not s.encode()
+
+
 def test_positions_are_quantised_to_micrometres():
     m = Member.at(1, "s1", (1.0000004, 2.0000006))
     assert (m.x_um, m.y_um) == (1_000_000, 2_000_001)
