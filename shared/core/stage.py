@@ -119,8 +119,8 @@ class StageInput:
 
     def encode(self) -> bytes:
         """Canonical bytes (msgpack array, fixed field order), encoded once."""
-        if not self._memo:
-            self._memo.append(msgpack.packb(self.astuple(), use_bin_type=True))
+        if not self._memo:  # slice stores: two threads racing here still leave one entry
+            self._memo[0:1] = [msgpack.packb(self.astuple(), use_bin_type=True)]
         return self._memo[0]
 
     @classmethod
@@ -164,7 +164,7 @@ class StageInput:
     def digest(self) -> str:
         """sha256 hex of the canonical encoding."""
         if len(self._memo) < 2:
-            self._memo[1:] = [hashlib.sha256(self.encode()).hexdigest()]
+            self._memo[1:2] = [hashlib.sha256(self.encode()).hexdigest()]
         return self._memo[1]
 
     @classmethod
