@@ -40,8 +40,7 @@ def _drops(team: Team, name: str) -> dict:
 
 def test_an_agent_killed_behind_a_copy_of_its_token_leaves_and_its_replayed_beats_count(tmp_path):
     with Team(tmp_path, agent_args=()) as team:
-        team.start()
-        copy = _copy_token(team, "agent", 2)
+        team.start(agents=False)
         beats: list[tuple[bytes, bytes | None]] = []
         lock = threading.Lock()
 
@@ -50,9 +49,17 @@ def test_an_agent_killed_behind_a_copy_of_its_token_leaves_and_its_replayed_beat
                 beats.append((s.payload.to_bytes(),
                               None if s.attachment is None else s.attachment.to_bytes()))
 
+        # listening before the agents start and killing at the second beat: on an idle box
+        # the whole run takes about 1.5 s from the agents' READY, and agent 2 must die in it
         team.subscribe(keys.beat(team.team, "agent", 2), keep)
-        team.wait_for(lambda: len(beats) >= 3, 10, "three beats of agent 2")
+        for r in team.robot_ids:
+            team.start_role("agent", r, wait=False)
+        for r in team.robot_ids:
+            team.child("agent", r).wait_ready(30)
+        copy = _copy_token(team, "agent", 2)
+        team.wait_for(lambda: len(beats) >= 2, 10, "two beats of agent 2")
         t_kill = team.kill("agent", 2)
+        assert not any(ln.text.startswith("END") for ln in list(team.lines)), "ended first"
         with lock:
             old = list(beats)
         for payload, att in old:  # the outsider replays every beat it saw
