@@ -5,9 +5,11 @@ Run `python benchmarks/completion.py` (the full sweep: offices `nashteam worldge
 robots; every run `nashteam run WORLD --timeout 300`, real processes, one team at a time)
 or `--quick` (3 worlds); `--rooms`, `--seeds`, `--teams` and `--sim-seed` sweep other
 offices than these (worlds the project was not tuned on; written as completion-custom.*),
-and `--same-sector` (every team starts in one room and leaves it through its doors),
-`--back-door P` (rooms with a second door: loops), `--planner`, `--rtf` (worldsim paced,
-not in lockstep) and `--body ros2` take the sweep beyond the default offices and runs.
+and `--same-sector` (the team starts in one room, overflowing into the nearest sectors
+when it is full), `--back-door P` (the probability of a door into the room behind, worldgen's
+default 0.2), `--planner`, `--rtf` (worldsim paced, not in lockstep) and `--body ros2` take
+the sweep beyond the default offices and runs (the paper office stays as it is; `--repeats`
+keeps its own world, planner and lockstep).
 Per run it records the physical outcome (status and unreachable
 set from the coordinator's summary), the simulated completion time, stages, failed stages
 and wall time, and compares them with the expected outcome: the logical simulator
@@ -292,15 +294,19 @@ def main() -> int:
     p.add_argument("--no-paper", dest="paper", action="store_false",
                    help="leave the paper office out")
     p.add_argument("--same-sector", action="store_true",
-                   help="generated offices with every robot starting in one room")
+                   help="generated offices with the robots starting in one room (worldgen "
+                        "--same-sector: the nearest sectors when it is full)")
     p.add_argument("--back-door", type=float, default=None, metavar="P",
-                   help="generated offices' back-door probability (worldgen --back-door)")
+                   help="generated offices' back-door probability (worldgen --back-door, "
+                        "default 0.2)")
     p.add_argument("--planner", default="game", help="the planner of every run")
     p.add_argument("--rtf", type=float, default=None,
                    help="pace worldsim at this real-time factor instead of lockstep")
     p.add_argument("--body", choices=("worldsim", "ros2"), default="worldsim")
     p.add_argument("--no-write", action="store_true")
     args = p.parse_args()
+    if args.back_door is not None and not 0.0 <= args.back_door <= 1.0:
+        p.error(f"--back-door {args.back_door:g}: a probability is in [0, 1]")
     results = sweep(args)
     rep = repeats(args) if args.repeats else None
     text = report(results, rep, args)

@@ -413,6 +413,10 @@ class Team:
             return None
         return self.keys.keyring(role).tag(key, payload, self.keys.roles)
 
+    def clock(self, verb: str) -> None:
+        """Hold ("pause") or release ("resume") the world's clock (worldsim's control key)."""
+        self.put(keys.control(self.team, verb), encode(Control(sender="test", verb=verb)))
+
     def door(self, door: str, open: bool) -> None:
         """Open or close a door at run time (worldsim's control key)."""
         self.put(keys.control(self.team, "door"),

@@ -11,7 +11,7 @@ from pathlib import Path
 
 from shared.wire.stagelog import replay
 from shared.wire import keys
-from shared.wire.messages import Cmd, Control, DecodeError, Scan, Status, decode, encode
+from shared.wire.messages import Cmd, DecodeError, Scan, Status, decode
 from tests.faults.harness import Team, monotonic_visited
 
 # when to kill: (kind, robot or reason, text the line starts with / contains)
@@ -146,11 +146,11 @@ def agent_restarted(tmp: Path) -> dict:
         leave = team.wait_stage(lambda s: s.reason == "leave", after=t_kill)
         # hold the world's clock while the process starts (~1-2 s of imports on a loaded
         # box), or the survivors may finish the office before it is back
-        team.put(keys.control(team.team, "pause"), encode(Control(sender="test", verb="pause")))
+        team.clock("pause")
         t_start = time.monotonic()
         team.restart("agent", 3)
         join = team.wait_stage(lambda s: s.reason == "join" and 3 in s.members, after=t_start)
-        team.put(keys.control(team.team, "resume"), encode(Control(sender="test", verb="resume")))
+        team.clock("resume")
         act = team.wait_line("agent", 3, lambda t: t.startswith("ACT"), 20, after=t_start)
         out = {"detect_s": leave.t - t_kill, "rejoin_s": join.t - t_start, "join_sid": join.sid,
                "first_act": act.text}

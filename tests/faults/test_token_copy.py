@@ -40,7 +40,12 @@ def _drops(team: Team, name: str) -> dict:
 
 def test_an_agent_killed_behind_a_copy_of_its_token_leaves_and_its_replayed_beats_count(tmp_path):
     with Team(tmp_path, agent_args=()) as team:
-        team.start(agents=False)
+        team.start()
+        # hold the world's clock: on an idle box the paper run ends ~1.5 s after the agents'
+        # READY, and agent 2 must die in it, behind a copy that has reached everyone
+        team.clock("pause")
+        team.wait_for(lambda: team.world_state()["paused"], 10, "the world paused")
+        copy = _copy_token(team, "agent", 2)
         beats: list[tuple[bytes, bytes | None]] = []
         lock = threading.Lock()
 
@@ -49,21 +54,15 @@ def test_an_agent_killed_behind_a_copy_of_its_token_leaves_and_its_replayed_beat
                 beats.append((s.payload.to_bytes(),
                               None if s.attachment is None else s.attachment.to_bytes()))
 
-        # listening before the agents start and killing at the second beat: on an idle box
-        # the whole run takes about 1.5 s from the agents' READY, and agent 2 must die in it
         team.subscribe(keys.beat(team.team, "agent", 2), keep)
-        for r in team.robot_ids:
-            team.start_role("agent", r, wait=False)
-        for r in team.robot_ids:
-            team.child("agent", r).wait_ready(30)
-        copy = _copy_token(team, "agent", 2)
-        team.wait_for(lambda: len(beats) >= 2, 10, "two beats of agent 2")
+        team.wait_for(lambda: len(beats) >= 3, 10, "three beats of agent 2")
         t_kill = team.kill("agent", 2)
         assert not any(ln.text.startswith("END") for ln in list(team.lines)), "ended first"
         with lock:
             old = list(beats)
         for payload, att in old:  # the outsider replays every beat it saw
             team.session.put(keys.beat(team.team, "agent", 2), payload, attachment=att)
+        team.clock("resume")
         silent = team.wait_line("coordinator", None, lambda t: t.startswith("SILENT agent-2"),
                                 LEASE + 10)
         took = silent.t - t_kill
