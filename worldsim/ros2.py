@@ -28,6 +28,7 @@ from shared.wire import ros2
 from shared.wire.auth import agent_role
 from shared.wire.messages import Ack, Clock, Cmd, DecodeError, decode, encode
 from shared.wire.transport import Inbox
+from worldsim.physics import N_SENSORS
 
 __all__ = ["RosRobots", "namespace"]
 
@@ -49,9 +50,8 @@ class RosRobots:
             ns = namespace(rid)
             n = ros2.Node(session, domain, ns, "worldsim", humble, node_id=i + 1)
             self.nodes[rid] = n
-            rays = len(self.eng.physics.ranges(rid))
             self.sensors[rid] = ros2.Sensors(
-                f"robot{rid}/base_scan", "map", f"robot{rid}/base_link", rays,
+                f"robot{rid}/base_scan", "map", f"robot{rid}/base_link", N_SENSORS,
                 self.eng.cfg.sensor_range, self.eng.tick_dt)
             self.scan_pub[rid] = n.publisher("scan", ros2.LASER_SCAN)
             self.odom_pub[rid] = n.publisher("odom", ros2.ODOMETRY)

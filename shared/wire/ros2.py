@@ -299,11 +299,15 @@ def laser_scan(t: float, frame: str, ranges, range_max: float, angle_min: float 
 
 
 def _pose(x: float, y: float, theta: float):
-    T = typestore().types
+    T, (z, w) = typestore().types, _yaw_zw(theta)
     return T["geometry_msgs/msg/Pose"](
         position=T["geometry_msgs/msg/Point"](x=x, y=y, z=0.0),
-        orientation=T["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=math.sin(theta / 2),
-                                                      w=math.cos(theta / 2)))
+        orientation=T["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=z, w=w))
+
+
+def _yaw_zw(theta: float) -> tuple[float, float]:
+    """The z and w of the quaternion of a rotation by `theta` about the vertical."""
+    return math.sin(theta / 2), math.cos(theta / 2)
 
 
 @lru_cache(maxsize=1)
@@ -363,7 +367,7 @@ class Sensors:
         _restamp(o.header.stamp, t)
         p = o.pose.pose
         p.position.x, p.position.y = x, y
-        p.orientation.z, p.orientation.w = math.sin(theta / 2), math.cos(theta / 2)
+        p.orientation.z, p.orientation.w = _yaw_zw(theta)
         o.twist.twist.linear.x, o.twist.twist.angular.z = vel, omega
         return o
 
