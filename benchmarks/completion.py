@@ -8,8 +8,9 @@ offices than these (worlds the project was not tuned on; written as completion-c
 and `--same-sector` (the team starts in one room, overflowing into the nearest sectors
 when it is full), `--back-door P` (the probability of a door into the room behind, worldgen's
 default 0.2), `--planner`, `--rtf` (worldsim paced, not in lockstep) and `--body ros2` take
-the sweep beyond the default offices and runs (the paper office stays as it is; `--repeats`
-keeps its own world, planner and lockstep).
+the sweep beyond the default offices and runs, and `--layout grid|chain|comb|hall` beyond
+offices (worldgen --layout: other shapes of the same size; the paper office stays as it is;
+`--repeats` keeps its own world, planner and lockstep).
 Per run it records the physical outcome (status and unreachable
 set from the coordinator's summary), the simulated completion time, stages, failed stages
 and wall time, and compares them with the expected outcome: the logical simulator
@@ -45,6 +46,7 @@ sys.path.insert(0, str(ROOT))
 
 from shared.core.logsim import simulate  # noqa: E402
 from shared.core.worldfile import load_world  # noqa: E402
+from shared.core.worldgen import LAYOUTS  # noqa: E402
 from shared.wire.stagelog import replay  # noqa: E402
 from worldsim.physics import draw_doors  # noqa: E402
 
@@ -88,16 +90,17 @@ class Cell:
 
 
 def make_world(kind: str, rooms: int, seed: int, robots: int, folder: Path,
-               same_sector: bool = False, back_door: float | None = None) -> Path | None:
+               same_sector: bool = False, back_door: float | None = None,
+               layout: str = "office") -> Path | None:
     """The world file of a cell (None when worldgen cannot place K robots)."""
     if kind == "paper":
         return Path("paper-office")
-    flags, tag = [], ""
+    flags, tag = ["--layout", layout], ""
     if same_sector:
         flags, tag = ["--same-sector"], "-ss"
     if back_door is not None:
         flags, tag = flags + ["--back-door", f"{back_door:g}"], tag + f"-bd{back_door:g}"
-    out = folder / f"office-{rooms}r-s{seed}-k{robots}{tag}.json"
+    out = folder / f"{layout}-{rooms}r-s{seed}-k{robots}{tag}.json"
     res = subprocess.run([*NASHTEAM, "worldgen", "--rooms", str(rooms), "--seed", str(seed),
                           "--robots", str(robots), *flags, "-o", str(out)], capture_output=True,
                          text=True, cwd=ROOT)
@@ -152,7 +155,8 @@ def sweep(args) -> list[Cell]:
     with tempfile.TemporaryDirectory(prefix="completion-") as tmp:
         folder = Path(tmp)
         for kind, rooms, seed, k in cells(args):
-            path = make_world(kind, rooms, seed, k, folder, args.same_sector, args.back_door)
+            path = make_world(kind, rooms, seed, k, folder, args.same_sector, args.back_door,
+                              args.layout)
             if path is None:
                 print(f"skip rooms={rooms} seed={seed} K={k}: worldgen cannot place {k} robots",
                       flush=True)
@@ -299,6 +303,8 @@ def main() -> int:
     p.add_argument("--back-door", type=float, default=None, metavar="P",
                    help="generated offices' back-door probability (worldgen --back-door, "
                         "default 0.2)")
+    p.add_argument("--layout", default="office", choices=LAYOUTS,
+                   help="generated worlds' shape (worldgen --layout)")
     p.add_argument("--planner", default="game", help="the planner of every run")
     p.add_argument("--rtf", type=float, default=None,
                    help="pace worldsim at this real-time factor instead of lockstep")
@@ -307,6 +313,8 @@ def main() -> int:
     args = p.parse_args()
     if args.back_door is not None and not 0.0 <= args.back_door <= 1.0:
         p.error(f"--back-door {args.back_door:g}: a probability is in [0, 1]")
+    if args.back_door is not None and args.layout != "office":
+        p.error(f"--back-door applies to the office layout only, not --layout {args.layout}")
     results = sweep(args)
     rep = repeats(args) if args.repeats else None
     text = report(results, rep, args)
@@ -314,8 +322,9 @@ def main() -> int:
     if not args.no_write:
         OUT.mkdir(parents=True, exist_ok=True)
         custom = (tuple(args.rooms), tuple(args.seeds), tuple(args.teams), args.paper,
-                  args.sim_seed, args.same_sector, args.back_door, args.planner,
-                  _run_flags(args)) != (ROOMS, SEEDS, TEAMS, True, 0, False, None, "game", ())
+                  args.sim_seed, args.same_sector, args.back_door, args.layout, args.planner,
+                  _run_flags(args)) != (ROOMS, SEEDS, TEAMS, True, 0, False, None, "office",
+                                        "game", ())
         name = "completion-quick" if args.quick else (
             "completion-custom" if custom else "completion")  # the default sweep's files stay
         (OUT / f"{name}.md").write_text(text)

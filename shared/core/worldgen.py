@@ -9,6 +9,14 @@ blocks; offices of several blocks get an east spine too, so the corridors form l
 Some doors are rarely open (low open probability), rooms carry random clutter, and the
 goal is every sector.
 
+`generate_layout` draws worlds of other shapes, for trying the team beyond corridor
+offices: `grid` (rooms in rows and columns, doors between neighbours, no corridor; a random
+spanning tree of doors keeps every room reachable, more doors make loops), `chain` (rooms
+in one row, each door into the next near alternate ends of the wall: one path, zigzag
+drives), `comb` (rooms between two parallel corridors, with a door onto one or both;
+a spine joins the corridors at the west end, and at the east end too past 6 rooms) and
+`hall` (an open hall of linked parts two deep, rooms along both its long sides).
+
 Everything random comes from one `random.Random(seed)`: the same arguments give the
 same world, on every machine. `to_json` writes the world-file format that
 `shared.core.worldfile.parse_world` reads.
@@ -22,13 +30,19 @@ from typing import Any
 
 from shared.core.world import Door, Params, Point, RobotStart, Sector, World
 
-__all__ = ["generate", "to_json", "rooms_for_vertices", "vertex_count"]
+__all__ = ["generate", "generate_layout", "LAYOUTS", "to_json", "rooms_for_vertices",
+           "vertex_count"]
 
 _ROOM_W = 4.0  # room (and corridor part) width along the corridor
 _ROOM_H = 3.0  # room depth
 _CORR_H = 2.0  # corridor width
 _SPINE_W = 2.0  # spine (cross corridor) width
 _BLOCK_H = 2 * _ROOM_H + _CORR_H
+_GRID_ROOM = 4.0  # grid: square rooms
+_CHAIN_H = 5.0  # chain: room depth (north-south); widths are drawn
+_COMB_DEPTH = 5.0  # comb: room depth between the two corridors
+_COMB_W = 3.5  # comb: room (and corridor part) width
+_HALL_PART = 3.0  # hall: square hall parts, and the rooms' width and depth
 
 
 def generate(rooms: int, seed: int, robots: int = 3, *, columns: int | None = None,
@@ -77,6 +91,128 @@ def generate(rooms: int, seed: int, robots: int = 3, *, columns: int | None = No
                  robots=tuple(starts), goal=tuple(s.id for s in sectors), params=params,
                  description=f"generated office: {rooms} rooms, {blocks} corridor(s) of "
                              f"{cols} parts, seed {seed}")
+
+
+LAYOUTS = ("office", "grid", "chain", "comb", "hall")
+
+
+def generate_layout(layout: str, rooms: int, seed: int, robots: int = 3, *,
+                    same_sector: bool = False, low_open: float = 0.1, clutter: float = 0.8,
+                    door_radius: float = 0.5, a: float = 3.0, reward: float = 20.0,
+                    robot_diameter: float = 0.55, name: str | None = None,
+                    back_door: float = 0.0) -> World:
+    """A random world of one of the `LAYOUTS` with `rooms` rooms, fixed by `seed`.
+
+    `office` is `generate` (the only layout `back_door` applies to). The others draw
+    doors, open probabilities and clutter as offices do and place robots the same way.
+    """
+    if layout == "office":
+        return generate(rooms, seed, robots, same_sector=same_sector, low_open=low_open,
+                        clutter=clutter, door_radius=door_radius, a=a, reward=reward,
+                        robot_diameter=robot_diameter, name=name, back_door=back_door)
+    if layout not in _SHAPES:
+        raise ValueError(f"unknown layout {layout!r}; use one of {', '.join(LAYOUTS)}")
+    if rooms < 1:
+        raise ValueError("a world needs at least one room")
+    if robots < 0:
+        raise ValueError("the number of robots cannot be negative")
+    rng = random.Random(seed)
+    b = _Office(rng, symmetric=False, low_open=low_open, clutter=clutter,
+                door_radius=door_radius)
+    width, height, what = _SHAPES[layout](b, rooms)
+    starts = _place(rng, b.sectors, b.doors, b.links, robots, same_sector, robot_diameter)
+    params = Params(a=a, reward=reward, robot_diameter=robot_diameter, portal_clearance=0.5)
+    return World(name=name or f"{layout}-{rooms}r-s{seed}", width=width, height=height,
+                 sectors=tuple(b.sectors), doors=tuple(b.doors), links=tuple(b.links),
+                 robots=tuple(starts), goal=tuple(s.id for s in b.sectors), params=params,
+                 description=f"generated {layout}: {what}, seed {seed}")
+
+
+def _grid(b: _Office, rooms: int) -> tuple[float, float, str]:
+    cols = math.ceil(math.sqrt(rooms))
+    rows = math.ceil(rooms / cols)
+    g = _GRID_ROOM
+    cell = {}
+    for k in range(rooms):  # row by row from the south-west; the last row may be short
+        i, j = k % cols, k // cols
+        cell[i, j] = b._sector("room", (i * g, j * g, (i + 1) * g, (j + 1) * g),
+                               b._draw_clutter())
+    walls = [(c, n) for c in cell for n in ((c[0] + 1, c[1]), (c[0], c[1] + 1)) if n in cell]
+    b.rng.shuffle(walls)
+    group = {c: c for c in cell}  # union-find over rooms: the first doors form a tree
+
+    def root(c):
+        while group[c] != c:
+            group[c] = group[group[c]]
+            c = group[c]
+        return c
+
+    for c, n in walls:
+        joins = root(c) != root(n)
+        if joins:
+            group[root(c)] = root(n)
+        if joins or b.rng.random() < 0.4:
+            (i, j), east = c, n[0] != c[0]
+            centre = (Point((i + 1) * g, b._along(j * g, (j + 1) * g)) if east
+                      else Point(b._along(i * g, (i + 1) * g), (j + 1) * g))
+            b._door(cell[c], cell[n], centre)
+    return cols * g, rows * g, f"{rooms} rooms in {rows} rows of {cols}"
+
+
+def _chain_rooms(b: _Office, rooms: int) -> tuple[float, float, str]:
+    x, prev = 0.0, None
+    for k in range(rooms):
+        w = b.rng.choice((3.0, 3.5, 4.0, 4.5))
+        room = b._sector("room", (x, 0.0, x + w, _CHAIN_H), b._draw_clutter())
+        if prev is not None:  # near the south end of the wall, then the north, in turn
+            off = b.rng.choice((0.8, 1.0, 1.2))
+            b._door(prev, room, Point(x, off if k % 2 else _CHAIN_H - off))
+        prev, x = room, x + w
+    return x, _CHAIN_H, f"{rooms} rooms in a row"
+
+
+def _comb(b: _Office, rooms: int) -> tuple[float, float, str]:
+    east = rooms > 6
+    top = _CORR_H + _COMB_DEPTH
+    width = _SPINE_W + rooms * _COMB_W + (_SPINE_W if east else 0.0)
+    west = b._sector("corridor", (0.0, 0.0, _SPINE_W, top + _CORR_H), 0.0)
+    xs = [_SPINE_W + k * _COMB_W for k in range(rooms + 1)]
+    south = [b._sector("corridor", (xs[k], 0.0, xs[k + 1], _CORR_H), 0.0) for k in range(rooms)]
+    north = [b._sector("corridor", (xs[k], top, xs[k + 1], top + _CORR_H), 0.0)
+             for k in range(rooms)]
+    b.links += [(west.id, south[0].id), (west.id, north[0].id)] + _chain(south) + _chain(north)
+    if east:
+        spine = b._sector("corridor", (width - _SPINE_W, 0.0, width, top + _CORR_H), 0.0)
+        b.links += [(south[-1].id, spine.id), (north[-1].id, spine.id)]
+    for k in range(rooms):
+        room = b._sector("room", (xs[k], _CORR_H, xs[k + 1], top), b._draw_clutter())
+        to_south = b.rng.random() < 0.75
+        if to_south:
+            b._door(room, south[k], Point(b._along(xs[k], xs[k + 1]), _CORR_H))
+        if not to_south or b.rng.random() < 0.5:
+            b._door(room, north[k], Point(b._along(xs[k], xs[k + 1]), top))
+    return width, top + _CORR_H, (f"{rooms} rooms between two corridors"
+                                  f"{' joined at both ends' if east else ''}")
+
+
+def _hall(b: _Office, rooms: int) -> tuple[float, float, str]:
+    h = _HALL_PART
+    cols = max(2, math.ceil(rooms / 2))
+    parts = [[b._sector("corridor", (i * h, h + j * h, (i + 1) * h, h + (j + 1) * h), 0.0)
+              for i in range(cols)] for j in range(2)]
+    for j in range(2):
+        b.links += _chain(parts[j])
+    b.links += [(parts[0][i].id, parts[1][i].id) for i in range(cols)]
+    n_south = math.ceil(rooms / 2)
+    for side, count in (("south", n_south), ("north", rooms - n_south)):
+        row = []
+        for i in range(count):
+            y0, wall, part = (0.0, h, parts[0][i]) if side == "south" else (3 * h, 3 * h, parts[1][i])
+            room = b._sector("room", (i * h, y0, (i + 1) * h, y0 + h), b._draw_clutter())
+            b._door(room, part, Point(b._along(i * h, (i + 1) * h), wall))
+            row.append(room)
+        b._second_doors(row, 0.3)
+    return cols * h, 4 * h, f"{rooms} rooms along a hall of {2 * cols} linked parts"
 
 
 class _Office:
@@ -197,6 +333,9 @@ class _Office:
     def _draw_clutter(self) -> float:
         """A clutter coefficient from {0, 0.1, ..., clutter}."""
         return round(self.rng.randint(0, int(round(self.clutter * 10))) / 10, 1)
+
+
+_SHAPES = {"grid": _grid, "chain": _chain_rooms, "comb": _comb, "hall": _hall}
 
 
 def _chain(sectors: list[Sector]) -> list[tuple[str, str]]:

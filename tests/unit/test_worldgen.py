@@ -11,7 +11,9 @@ from shared.cli import main
 from shared.core.model import INF, Model
 from shared.core.worldfile import parse_world
 from shared.core import worldgen
-from shared.core.worldgen import generate, rooms_for_vertices, to_json, vertex_count
+from shared.core.logsim import simulate
+from shared.core.worldgen import (LAYOUTS, generate, generate_layout, rooms_for_vertices, to_json,
+                                  vertex_count)
 
 
 @pytest.mark.parametrize("rooms", [1, 2, 3, 5, 8, 13, 24, 40, 77])
@@ -106,3 +108,86 @@ def test_worldgen_command_writes_a_valid_file(tmp_path, capsys):
     assert main(["world", "check", str(out)]) == 0
     assert main(["worldgen", "--rooms", "0", "--seed", "1", "-o", str(out)]) == 2
     assert main(["worldgen", "--vertices", "300", "--seed", "1", "-o", str(tmp_path / "v.json")]) == 0
+
+
+# ---- other layouts --------------------------------------------------------
+
+SHAPES = [x for x in LAYOUTS if x != "office"]
+
+
+@pytest.mark.parametrize("layout", SHAPES)
+@pytest.mark.parametrize("rooms", [1, 2, 5, 7, 12, 30])
+def test_layouts_parse_and_every_sector_is_reachable(layout, rooms):
+    for seed in range(4):
+        for same in (False, True):
+            w = generate_layout(layout, rooms, seed, robots=1 + seed * 3, same_sector=same)
+            back = parse_world(json.dumps(to_json(w)), f"{layout}-{rooms}-{seed}")
+            assert back.sectors == w.sectors and back.doors == w.doors and back.robots == w.robots
+            assert back.links == w.links
+            assert sum(s.kind == "room" for s in w.sectors) == rooms
+            assert INF not in Model(w).dist.row(0)  # every sector joined, doors all open
+            if same:
+                assert len({r.sector for r in w.robots}) == 1
+
+
+def test_layouts_are_fixed_by_their_seed():
+    for layout in SHAPES:
+        a = to_json(generate_layout(layout, 11, 4, robots=3))
+        assert a == to_json(generate_layout(layout, 11, 4, robots=3))
+        assert a != to_json(generate_layout(layout, 11, 5, robots=3))
+    assert to_json(generate_layout("office", 20, 5, 4, back_door=0.2)) == to_json(
+        generate(20, 5, robots=4, back_door=0.2))
+
+
+def _door_graph(w):
+    return [tuple(sorted(d.sectors)) for d in w.doors]
+
+
+def test_layout_shapes():
+    grid = generate_layout("grid", 16, 2, robots=2)
+    assert not grid.links and all(s.kind == "room" for s in grid.sectors)
+    assert len(grid.doors) > 15  # a spanning tree of 16 rooms, plus loops
+
+    chain = generate_layout("chain", 9, 2, robots=2)
+    ids = [s.id for s in chain.sectors]
+    assert _door_graph(chain) == [tuple(sorted(p)) for p in zip(ids, ids[1:])]  # one path
+    ys = [d.cy for d in chain.doors]  # zigzag: alternate ends of the walls
+    assert all((a < chain.height / 2) != (b < chain.height / 2) for a, b in zip(ys, ys[1:]))
+
+    for rooms, loop in ((5, False), (9, True)):
+        comb = generate_layout("comb", rooms, 3, robots=2)
+        kind = {s.id: s.kind for s in comb.sectors}
+        for r in (s.id for s in comb.sectors if s.kind == "room"):
+            assert any(r in d.sectors and "corridor" in {kind[x] for x in d.sectors}
+                       for d in comb.doors)
+        # a spine at each end joins the corridors into a loop past 6 rooms
+        assert sum(kind[a] == kind[b] == "corridor" for a, b in comb.links) == 2 * rooms + 2 * loop
+
+    hall = generate_layout("hall", 10, 1, robots=2)
+    parts = [s for s in hall.sectors if s.kind == "corridor"]
+    # 5 parts in each of two rows: linked along each row and across
+    assert len(parts) == 10 and len(hall.links) == 4 + 4 + 5
+    kind = {s.id: s.kind for s in hall.sectors}
+    assert all(any(r.id in d.sectors and any(kind[x] == "corridor" for x in d.sectors)
+                   for d in hall.doors) for r in hall.sectors if r.kind == "room")
+
+
+@pytest.mark.parametrize("layout", SHAPES)
+def test_a_logical_team_explores_every_layout(layout):
+    w = generate_layout(layout, 9, 7, robots=3)
+    run = simulate(w, "event", robots=tuple(r.id for r in w.robots))
+    assert run.status == "complete" and set(run.visited) == {s.id for s in w.sectors}
+
+
+def test_worldgen_command_layouts(tmp_path):
+    out = tmp_path / "g.json"
+    assert main(["worldgen", "--layout", "hall", "--rooms", "8", "--seed", "2", "--robots", "5",
+                 "-o", str(out)]) == 0
+    w = parse_world(out.read_text(), str(out))
+    assert w.name == "hall-8r-s2" and len(w.robots) == 5 and len(w.links) > 0
+    assert main(["world", "check", str(out)]) == 0
+    for bad in (["--vertices", "40"], ["--rooms", "8", "--back-door", "0.5"]):
+        assert main(["worldgen", "--layout", "grid", "--seed", "1", *bad, "-o", str(out)]) == 2
+    with pytest.raises(SystemExit) as e:
+        main(["worldgen", "--layout", "ring", "--rooms", "8", "--seed", "1", "-o", str(out)])
+    assert e.value.code == 2
