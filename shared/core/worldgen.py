@@ -207,7 +207,8 @@ def _hall(b: _Office, rooms: int) -> tuple[float, float, str]:
     for side, count in (("south", n_south), ("north", rooms - n_south)):
         row = []
         for i in range(count):
-            y0, wall, part = (0.0, h, parts[0][i]) if side == "south" else (3 * h, 3 * h, parts[1][i])
+            y0, wall, part = ((0.0, h, parts[0][i]) if side == "south"
+                              else (3 * h, 3 * h, parts[1][i]))
             room = b._sector("room", (i * h, y0, (i + 1) * h, y0 + h), b._draw_clutter())
             b._door(room, part, Point(b._along(i * h, (i + 1) * h), wall))
             row.append(room)
