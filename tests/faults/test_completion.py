@@ -27,11 +27,12 @@ pytestmark = [pytest.mark.timeout(300), pytest.mark.slow]
 ROOT = Path(__file__).resolve().parents[2]
 
 
-def _office(tmp: Path, rooms: int = 12, seed: int = 1, robots: int = 6) -> str:
-    out = tmp / f"office-{rooms}r-s{seed}.json"
-    subprocess.run([sys.executable, "-m", "shared.cli", "worldgen", "--rooms", str(rooms),
-                    "--seed", str(seed), "--robots", str(robots), "-o", str(out)],
-                   check=True, capture_output=True, cwd=ROOT)
+def _office(tmp: Path, rooms: int = 12, seed: int = 1, robots: int = 6,
+            layout: str = "office") -> str:
+    out = tmp / f"{layout}-{rooms}r-s{seed}.json"
+    subprocess.run([sys.executable, "-m", "shared.cli", "worldgen", "--layout", layout,
+                    "--rooms", str(rooms), "--seed", str(seed), "--robots", str(robots),
+                    "-o", str(out)], check=True, capture_output=True, cwd=ROOT)
     return str(out)
 
 
@@ -183,3 +184,24 @@ def test_the_route_planner_ends_behind_doors_drawn_closed(tmp_path, seed, robots
         print(f"\nroute, office-10r-s{seed}, {robots} robots: END {end.status} "
               f"{end.unreachable} after {end.stages} stages")
         _check_outcome(team, end, list(team.robot_ids))
+
+
+@pytest.mark.parametrize("layout,rooms,seed,kill", [
+    ("chain", 7, 3, True), ("comb", 5, 3, False), ("hall", 6, 3, False), ("grid", 9, 3, True)])
+def test_other_layouts_end_with_the_outcome_their_doors_allow(tmp_path, layout, rooms, seed, kill):
+    """Shapes worldgen's office never has (rooms door to door, one path of rooms with
+    zigzag doors, two corridors, an open hall of linked parts): the team ends by itself
+    with what the doors worldsim drew open allow, also with a robot killed on the way."""
+    world = _office(tmp_path, rooms=rooms, seed=seed, robots=3, layout=layout)
+    with Team(tmp_path, world=world) as team:
+        left = set(team.world.goal) - {r.sector for r in team.world.robots}
+        assert len(left) >= rooms - 3  # a world to explore, not one visited at the start
+        team.start()
+        ids = list(team.robot_ids)
+        victims = [ids[seed % len(ids)]] if kill else []
+        if kill:
+            _kill_at(team, victims, 200)
+        end = team.wait_end(150)
+        print(f"\n{layout}-{rooms}r-s{seed}, killed {victims}: END {end.status} "
+              f"{end.unreachable} after {end.stages} stages")
+        _check_outcome(team, end, [r for r in ids if r not in victims])
