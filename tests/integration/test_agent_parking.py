@@ -1,0 +1,53 @@
+"""A robot that waits stage after stage parks afresh whenever a stage says it is in the way.
+
+Before, a Wait that followed a Wait "carried on": the robot parked once, at its first
+Wait, and never again. Robots that had come through a door one by one stood where their
+first parking left them while others arrived around them; in a 30-robot crowd in a chain
+of rooms they boxed in the next one to leave, whose FindDoor timed out until the edge was
+given up and the run ended `unreachable` with a room behind an open door.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+
+from agent.node import Agent, AgentConfig
+from agent.parking import park_spots
+from shared.core.actions import WAIT
+from shared.core.stage import Member, StageInput
+from shared.core.worldfile import parse_world
+from shared.wire.messages import Scan, Stage, encode
+from shared.wire.transport import ZenohArgs
+from tests.integration.inprocess import _Session
+from tests.unit.test_contention import CORRIDOR
+
+
+def _stage(world, k: int, members) -> StageInput:
+    first = StageInput.initial(world)
+    # the whole goal visited: every replica's plan is Wait for all, so only parking moves
+    return dataclasses.replace(first, stage=first.stage + k, members=tuple(members),
+                               visited=tuple(world.goal))
+
+
+def _scan(agent: Agent, tick: int, x: float, y: float) -> Scan:
+    ranges = agent.controller.expected_ranges((x, y, 0.0))
+    return Scan("worldsim", agent.robot, tick * 0.05, tick, ranges, x, y, 0.0, "c2")
+
+
+def test_a_waiting_robot_parks_again_when_a_later_stage_finds_it_in_the_way():
+    world = parse_world(json.dumps(CORRIDOR), "corridor")
+    agent = Agent(AgentConfig(1, ZenohArgs(team=StageInput.initial(world).team), verbose=False),
+                  world, _Session())
+    clear = _stage(world, 0, [Member.at(1, "c2", (7.0, 1.0)), Member.at(2, "c2", (5.0, 1.0))])
+    # robot 2 has come up beside robot 1, which now stands in its way
+    crowded = _stage(world, 1, [Member.at(1, "c2", (7.0, 1.0)), Member.at(2, "c2", (7.4, 1.2))])
+    spot = park_spots(agent.model, crowded, (WAIT, WAIT))[1]
+    assert park_spots(agent.model, clear, (WAIT, WAIT))[1] is None and spot is not None
+    for k, (si, tick) in enumerate(((clear, 5), (crowded, 10))):
+        assert agent.handle_stage(encode(Stage(sender="coordinator", epoch=si.epoch,
+                                               stage=si.stage, reason="done",
+                                               input=si.encode(), tick=tick)))
+        agent.handle_scan(_scan(agent, tick + 1, 7.0, 1.0))
+        assert agent.held.sid == (si.epoch, si.stage) and agent.held.action.is_wait
+    assert agent.controller._park == (spot[0], spot[1])  # driving to it, not standing still
