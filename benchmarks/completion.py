@@ -224,7 +224,7 @@ def _row(c: Cell) -> str:
 def report(results: list[Cell], rep: dict | None, args) -> str:
     ok = sum(c.ok for c in results)
     ratios = [c.ratio for c in results if c.ratio is not None]
-    med = statistics.median(ratios) if ratios else float("nan")
+    med = f"{statistics.median(ratios):.2f}" if ratios else "- (none completed)"
     timeouts = sum(c.timed_out for c in results)
     lines = [
         "# Physical completion sweep",
@@ -238,7 +238,7 @@ def report(results: list[Cell], rep: dict | None, args) -> str:
         f"(target: all)",
         f"- runs ended by the wall timeout: **{timeouts}** (target 0)",
         f"- median physical / logical completion time over {len(ratios)} completed runs: "
-        f"**{med:.2f}** (target <= 1.5)",
+        f"**{med}** (target <= 1.5)",
     ]
     if rep is not None:
         lines.append(f"- three repeats of {rep['world']} with {rep['robots']} robots, the third "
