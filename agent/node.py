@@ -261,10 +261,9 @@ class Agent:
             self.held = nxt
             return
         h = self.held
-        # a Wait with a spot to park at is driven afresh: the stage says the robot is in
-        # the way where it stands now (others came, or its last drive gave up)
+        # a Wait never carries on: its parking spot (None: stand still) is the stage's
         carried = (nxt.action == h.action and nxt.vertex == h.vertex and not h.reported
-                   and not self._restart_op and not (nxt.action.is_wait and nxt.park))
+                   and not self._restart_op and not nxt.action.is_wait)
         self._restart_op = False
         self.stale = None  # a stage newer than the stale one, acted on at a fresh scan
         self.held = nxt
