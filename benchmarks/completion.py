@@ -97,7 +97,7 @@ def make_world(kind: str, rooms: int, seed: int, robots: int, folder: Path,
         return Path("paper-office")
     flags, tag = ["--layout", layout], ""
     if same_sector:
-        flags, tag = ["--same-sector"], "-ss"
+        flags, tag = flags + ["--same-sector"], "-ss"
     if back_door is not None:
         flags, tag = flags + ["--back-door", f"{back_door:g}"], tag + f"-bd{back_door:g}"
     out = folder / f"{layout}-{rooms}r-s{seed}-k{robots}{tag}.json"
