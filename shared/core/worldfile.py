@@ -35,7 +35,7 @@ VERSION = 1
 ID_RE = re.compile(r"[a-z0-9_-]{1,64}")
 _GEOM_TOL = 1e-6
 _MAX_BYTES = 4 * 1024 * 1024  # a world file is a few kB; refuse anything absurd
-_MAX_METRES = 10_000.0  # largest workspace side accepted
+MAX_METRES = 10_000.0  # largest workspace side accepted
 _MAX_ROBOT_ID = 1_000_000
 
 _TOP_KEYS = ("format", "version", "name", "description", "workspace", "parameters",
@@ -314,9 +314,9 @@ class _Parser:
             width = self.field(ws, "width", "$.workspace", "number")
             height = self.field(ws, "height", "$.workspace", "number")
         for k, v in (("width", width), ("height", height)):
-            if v is not None and not 0 < v <= _MAX_METRES:
+            if v is not None and not 0 < v <= MAX_METRES:
                 self.err(f"$.workspace.{k}", f"is {v:g}",
-                         f"give a positive size in metres, at most {_MAX_METRES:g}")
+                         f"give a positive size in metres, at most {MAX_METRES:g}")
         params, door_radius = self.params(doc)
         self.fail()
         sectors = self.sectors(doc, width, height, params)
@@ -346,8 +346,8 @@ class _Parser:
             if v is not None and not v > 0:
                 self.err(f"$.parameters.{key}", f"is {v:g}", f"give a positive number{unit}")
         for key, v in (("door_radius", r), ("robot_diameter", d), ("portal_clearance", clear)):
-            if v is not None and v > _MAX_METRES:
-                self.err(f"$.parameters.{key}", f"is {v:g} m", f"give at most {_MAX_METRES:g} m")
+            if v is not None and v > MAX_METRES:
+                self.err(f"$.parameters.{key}", f"is {v:g} m", f"give at most {MAX_METRES:g} m")
         if clear is not None and clear < 0:
             self.err("$.parameters.portal_clearance", f"is {clear:g}", "give a number >= 0 (metres)")
         if r is not None and d is not None and r > 0 and d > 0 and d >= 2 * r:
@@ -455,7 +455,7 @@ class _Parser:
         """The door's radius and open probability, each None with an issue if unusable."""
         r = self.field(d, "radius", p, "number", required=False, default=default_r)
         o = self.field(d, "open_probability", p, "number")
-        if r is not None and not 0 < r <= _MAX_METRES:
+        if r is not None and not 0 < r <= MAX_METRES:
             self.err(f"{p}.radius", f"is {r:g}", "give a positive radius in metres")
             r = None
         elif r is not None and params.robot_diameter >= 2 * r:

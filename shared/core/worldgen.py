@@ -29,6 +29,7 @@ import random
 from typing import Any
 
 from shared.core.world import Door, Params, Point, RobotStart, Sector, World
+from shared.core.worldfile import MAX_METRES
 
 __all__ = ["generate", "generate_layout", "LAYOUTS", "to_json", "rooms_for_vertices",
            "vertex_count"]
@@ -120,6 +121,9 @@ def generate_layout(layout: str, rooms: int, seed: int, robots: int = 3, *,
     b = _Office(rng, symmetric=False, low_open=low_open, clutter=clutter,
                 door_radius=door_radius)
     width, height, what = _SHAPES[layout](b, rooms)
+    if max(width, height) > MAX_METRES:
+        raise ValueError(f"a {layout} of {rooms} rooms is {max(width, height):g} m long, beyond "
+                         f"the world format's {MAX_METRES:g} m; give fewer rooms")
     starts = _place(rng, b.sectors, b.doors, b.links, robots, same_sector, robot_diameter)
     params = Params(a=a, reward=reward, robot_diameter=robot_diameter, portal_clearance=0.5)
     return World(name=name or f"{layout}-{rooms}r-s{seed}", width=width, height=height,
@@ -364,7 +368,7 @@ def _place(rng: random.Random, sectors: list[Sector], doors: list[Door],
         order += [s for s in sectors if s.id not in seen]
         slots = [(s, p) for s in order for p in _slots(s, doors, diameter)]
         if n > len(slots):
-            raise ValueError(f"{n} robots do not fit in the office")
+            raise ValueError(f"{n} robots do not fit in the world")
         return [RobotStart(i + 1, s.id, p) for i, (s, p) in enumerate(slots[:n])]
     order = list(sectors)
     rng.shuffle(order)
@@ -379,7 +383,7 @@ def _place(rng: random.Random, sectors: list[Sector], doors: list[Door],
             s = next((t for t in order[k + 1:] + order[:k]
                       if used.setdefault(t.id, _slots(t, doors, diameter))), None)
             if s is None:
-                raise ValueError(f"{n} robots do not fit in the office")
+                raise ValueError(f"{n} robots do not fit in the world")
         out.append(RobotStart(i + 1, s.id, used[s.id].pop(0)))
     return out
 

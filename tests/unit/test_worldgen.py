@@ -191,3 +191,10 @@ def test_worldgen_command_layouts(tmp_path):
     with pytest.raises(SystemExit) as e:
         main(["worldgen", "--layout", "ring", "--rooms", "8", "--seed", "1", "-o", str(out)])
     assert e.value.code == 2
+    # a world the format could not hold (wider than 10 km) is refused, not written
+    for layout in ("chain", "comb"):
+        assert main(["worldgen", "--layout", layout, "--rooms", "3000", "--seed", "1",
+                     "-o", str(tmp_path / "long.json")]) == 2
+    assert not (tmp_path / "long.json").exists()
+    w = generate_layout("chain", 2000, 1, robots=1)
+    parse_world(json.dumps(to_json(w)), "chain-2000")
