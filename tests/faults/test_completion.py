@@ -8,6 +8,7 @@ door). See docs/protocol.md, "Contention and failures".
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import random
 import signal
@@ -19,6 +20,7 @@ from pathlib import Path
 import networkx as nx
 import pytest
 
+from shared.core.logsim import simulate
 from tests.faults.harness import Team
 from worldsim.physics import draw_doors
 
@@ -194,14 +196,22 @@ def test_other_layouts_end_with_the_outcome_their_doors_allow(tmp_path, layout, 
     with what the doors worldsim drew open allow, also with a robot killed on the way."""
     world = _office(tmp_path, rooms=rooms, seed=seed, robots=3, layout=layout)
     with Team(tmp_path, world=world) as team:
-        left = set(team.world.goal) - {r.sector for r in team.world.robots}
-        assert len(left) >= rooms - 3  # a world to explore, not one visited at the start
+        w = team.world
+        truth = draw_doors(w, team.seed)
+        logical = simulate(dataclasses.replace(w, doors=tuple(d for d in w.doors if truth[d.id])),
+                           "event", robots=tuple(r.id for r in w.robots))
         team.start()
         ids = list(team.robot_ids)
         victims = [ids[seed % len(ids)]] if kill else []
         if kill:
-            _kill_at(team, victims, 200)
+            _kill_at(team, victims, 120)
         end = team.wait_end(150)
         print(f"\n{layout}-{rooms}r-s{seed}, killed {victims}: END {end.status} "
-              f"{end.unreachable} after {end.stages} stages")
-        _check_outcome(team, end, [r for r in ids if r not in victims])
+              f"{end.unreachable} after {end.stages} stages; logically {logical.status} "
+              f"{logical.unreachable} after {len(logical.stages)} stages")
+        assert len(logical.stages) > 3  # a world to explore, not one visited at the start
+        if not kill:  # what the doors worldsim drew open allow, as the logical team finds
+            assert (end.status, set(end.unreachable)) == (logical.status, set(logical.unreachable))
+        else:  # a body can only take more away than the closed doors do
+            assert set(logical.unreachable) <= set(end.unreachable)
+            _check_outcome(team, end, [r for r in ids if r not in victims])
