@@ -37,28 +37,35 @@ def _scan(agent: Agent, tick: int, x: float, y: float) -> Scan:
     return Scan("worldsim", agent.robot, tick * 0.05, tick, ranges, x, y, 0.0, "c2")
 
 
+def _robot_1(world) -> Agent:
+    return Agent(AgentConfig(1, ZenohArgs(team=StageInput.initial(world).team), verbose=False),
+                 world, _Session())
+
+
+def _act(agent: Agent, si: StageInput, tick: int, y: float) -> None:
+    """The stage formed at `tick`, then the scan after it (robot 1 at (7, y)): acted on."""
+    assert agent.handle_stage(encode(Stage(sender="coordinator", epoch=si.epoch, stage=si.stage,
+                                           reason="done", input=si.encode(), tick=tick)))
+    agent.handle_scan(_scan(agent, tick + 1, 7.0, y))
+
+
 def test_a_waiting_robot_parks_again_when_a_later_stage_finds_it_in_the_way():
     world = parse_world(json.dumps(CORRIDOR), "corridor")
-    agent = Agent(AgentConfig(1, ZenohArgs(team=StageInput.initial(world).team), verbose=False),
-                  world, _Session())
+    agent = _robot_1(world)
     clear = _stage(world, 0, [Member.at(1, "c2", (7.0, 1.0)), Member.at(2, "c2", (5.0, 1.0))])
     # robot 2 has come up beside robot 1, which now stands in its way
     crowded = _stage(world, 1, [Member.at(1, "c2", (7.0, 1.0)), Member.at(2, "c2", (7.0, 1.6))])
     spot = park_spots(agent.model, crowded, (WAIT, WAIT))[1]
     assert park_spots(agent.model, clear, (WAIT, WAIT))[1] is None and spot is not None
-    for k, (si, tick) in enumerate(((clear, 5), (crowded, 10))):
-        assert agent.handle_stage(encode(Stage(sender="coordinator", epoch=si.epoch,
-                                               stage=si.stage, reason="done",
-                                               input=si.encode(), tick=tick)))
-        agent.handle_scan(_scan(agent, tick + 1, 7.0, 1.0))
+    for si, tick in ((clear, 5), (crowded, 10)):
+        _act(agent, si, tick, 1.0)
         assert agent.held.sid == (si.epoch, si.stage) and agent.held.action.is_wait
     assert agent.controller._park == (spot[0], spot[1])  # driving to it, not standing still
 
 
 def test_a_waiting_robot_the_next_stage_finds_clear_stops_where_it_stands():
     world = parse_world(json.dumps(CORRIDOR), "corridor")
-    agent = Agent(AgentConfig(1, ZenohArgs(team=StageInput.initial(world).team), verbose=False),
-                  world, _Session())
+    agent = _robot_1(world)
     crowded = _stage(world, 0, [Member.at(1, "c2", (7.0, 1.0)), Member.at(2, "c2", (7.0, 1.6))])
     # part of the way to its spot it stands clear: every replica takes it to stay there
     on_the_way = _stage(world, 1, [Member.at(1, "c2", (7.0, 0.85)),
@@ -66,10 +73,8 @@ def test_a_waiting_robot_the_next_stage_finds_clear_stops_where_it_stands():
     assert park_spots(agent.model, crowded, (WAIT, WAIT))[1] is not None
     assert park_spots(agent.model, on_the_way, (WAIT, WAIT))[1] is None
     for si, tick, y in ((crowded, 5, 1.0), (on_the_way, 10, 0.85)):
-        assert agent.handle_stage(encode(Stage(sender="coordinator", epoch=si.epoch,
-                                               stage=si.stage, reason="done",
-                                               input=si.encode(), tick=tick)))
-        agent.handle_scan(_scan(agent, tick + 1, 7.0, y))
+        _act(agent, si, tick, y)
     assert agent.controller._park is None
-    cmd = agent.controller.step(0.6, (7.0, 0.85, 0.0), _scan(agent, 12, 7.0, 0.85).ranges, 0)
+    cmd = agent.controller.step(0.6, (7.0, 0.85, 0.0), _scan(agent, 12, 7.0, 0.85).ranges,
+                                agent.model.index["c2"])
     assert (cmd.vel, cmd.omega) == (0.0, 0.0)
