@@ -8,7 +8,8 @@ randomness, no I/O; the same calls give the same commands.
 How an operator drives (see `agent.behaviours` for the behaviours and profiles):
 - Its goal point comes from the reconstruction's termination semantics
   (`Model.end_point`): FindDoor drives at the door centre, TraverseDoor along the
-  door's normal to beyond its exit point (r + hysteresis + 0.12 m from the centre, so
+  door's normal to beyond its exit point (`shared.core.contention.exit_point`: turned
+  off the normal where a narrow sector or a facing door leaves no room straight on, so
   the localisation reports the sector), GoTo at the portal and 0.15 m on across it.
 - The straight line from where the robot is to that point is the planned path whenever
   it keeps `robot radius + 0.05` m from every known wall (the map's sector walls with
@@ -36,7 +37,7 @@ from typing import Sequence
 from agent.behaviours import (N_RAYS, PROFILES, RAY_ANGLES, Profile, Situation, arbitrate,
                               heading_error, turning_phase)
 from shared.core.actions import FD, GT, TD, WAIT, Action
-from shared.core.contention import exit_point
+from shared.core.contention import DISC_CLEAR, WALL_CLEAR, exit_point
 from shared.core.model import Model
 from shared.core.world import Sector, World, shared_wall, wall_segments
 
@@ -46,8 +47,8 @@ __all__ = ["Command", "Controller", "RUNNING", "DONE", "FAILED", "IDLE", "map_wa
 RUNNING, DONE, FAILED, IDLE = "running", "done", "failed", "idle"
 RANGE_ORIGINS = ("rim", "centre")
 
-_WALL_MARGIN = 0.05  # m beyond the robot radius kept from known walls
-_DISC_MARGIN = 0.08  # m beyond r kept from foreign door centres
+_WALL_MARGIN = WALL_CLEAR  # m beyond the robot radius kept from known walls
+_DISC_MARGIN = DISC_CLEAR  # m beyond r kept from foreign door centres
 _TD_BEYOND = 0.12  # m beyond r + hysteresis a TraverseDoor drives
 _GT_BEYOND = 0.15  # m beyond the portal a GoTo drives
 _LOOKAHEAD = 0.5  # m, goal seeking's pursuit look-ahead

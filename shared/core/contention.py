@@ -15,10 +15,16 @@ from shared.core.quant import q
 from shared.core.stage import StageInput
 from shared.core.world import World
 
-__all__ = ["edge_failures", "blocking_doors", "share_doors", "exit_point", "EXIT_BEYOND"]
+__all__ = ["edge_failures", "blocking_doors", "share_doors", "exit_point", "standable",
+           "EXIT_BEYOND", "WALL_CLEAR", "DISC_CLEAR"]
 
 EXIT_BEYOND = 0.22  # m beyond the door's radius at which a TraverseDoor's drive ends
 _EXIT_SLIDE = 9  # candidate exit points across the door's width
+# then turned off the door's normal, 10 to 80 degrees either way: a sector too shallow
+# for the straight exit (a narrow corridor) or a door facing it across the sector
+_EXIT_TURNS = tuple(sign * math.radians(10 * k) for k in range(1, 9) for sign in (1, -1))
+WALL_CLEAR = 0.05  # m beyond the robot radius a planned path keeps from known walls
+DISC_CLEAR = 0.08  # m beyond a door's radius a planned path keeps from its centre
 
 
 def blocking_doors(world: World, stage: StageInput) -> tuple[str, ...]:
@@ -35,8 +41,9 @@ def blocking_doors(world: World, stage: StageInput) -> tuple[str, ...]:
 def exit_point(model: Model, dv: int, sv: int, bodies) -> tuple[float, float] | None:
     """Where a TraverseDoor from door vertex dv into sector sv ends: EXIT_BEYOND past the
     disc along the door's normal, slid across the door's width (nearest the centre line
-    first) to the first point a robot can stand at without touching a body; None when
-    bodies leave no such point (the exit is blocked)."""
+    first), then turned off the normal (`_EXIT_TURNS`), to the first point where a robot
+    stands in sv (`standable`) without touching a body; None when there is no such
+    point (bodies block the exit; with no bodies the world check refuses the door)."""
     door = model.door_of(dv)
     ex, ey = model.exit_point(dv, sv)
     nx, ny = (ex - door.cx) / door.radius, (ey - door.cy) / door.radius
@@ -45,11 +52,34 @@ def exit_point(model: Model, dv: int, sv: int, bodies) -> tuple[float, float] | 
     w = max(door.radius - rd / 2.0, 0.0)
     slides = sorted((w * (2 * k / (_EXIT_SLIDE - 1) - 1) for k in range(_EXIT_SLIDE)),
                     key=lambda o: (abs(o), o))
-    for o in slides:
-        x, y = door.cx + nx * reach - ny * o, door.cy + ny * reach + nx * o
-        if all(math.hypot(x - b[0], y - b[1]) >= rd for b in bodies):
+    points = [(door.cx + nx * reach - ny * o, door.cy + ny * reach + nx * o) for o in slides]
+    for a in _EXIT_TURNS:
+        c, s = math.cos(a), math.sin(a)
+        points.append((door.cx + reach * (nx * c - ny * s), door.cy + reach * (ny * c + nx * s)))
+    for x, y in points:
+        if standable(model, sv, dv, x, y) and \
+                all(math.hypot(x - b[0], y - b[1]) >= rd for b in bodies):
             return (x, y)
     return None
+
+
+def standable(model: Model, sv: int, dv: int, x: float, y: float) -> bool:
+    """A robot centred at (x, y) stands in sector sv, as the controller's planned paths
+    keep it: inside the sector, its body WALL_CLEAR from the sector's walls (a side
+    open to a linked sector is no wall there) and its centre DISC_CLEAR beyond the disc
+    of every door of the sector but dv (inside one, it would be in that door)."""
+    s = model.sectors[sv]
+    m = model.world.params.robot_diameter / 2.0 + WALL_CLEAR
+    if not (s.xmin < x < s.xmax and s.ymin < y < s.ymax):
+        return False
+    for at, gap, axis, along in ((s.xmin, x - s.xmin, "v", y), (s.xmax, s.xmax - x, "v", y),
+                                 (s.ymin, y - s.ymin, "h", x), (s.ymax, s.ymax - y, "h", x)):
+        if gap < m and not any(w.axis == axis and w.at == at and w.lo + m <= along <= w.hi - m
+                               for w in model.portals[sv]):
+            return False
+    own = model.door_of(dv)
+    return all(d is own or math.hypot(x - d.cx, y - d.cy) >= d.radius + DISC_CLEAR
+               for d in model.doors_at[sv])
 
 
 def edge_failures(world: World, stage: StageInput, model: Model | None = None

@@ -18,7 +18,7 @@ from heapq import heappop, heappush
 
 from shared.core.actions import FD, GT, TD, WAIT, Action
 from shared.core.quant import q
-from shared.core.world import Point, World, shared_wall
+from shared.core.world import Door, Point, Wall, World, shared_wall
 
 __all__ = ["Model", "PathTable", "ENERGY_MODES", "INF", "TRIES"]
 
@@ -203,6 +203,17 @@ class Model:
         factor *= 1 + c
         ci, cj = self.centres[i], self.centres[j]
         self.edges[(i, j)] = _Edge(factor, q(math.hypot(cj[0] - ci[0], cj[1] - ci[1]) * factor))
+
+    @cached_property
+    def doors_at(self) -> tuple[tuple[Door, ...], ...]:
+        """Per sector: the doors on its walls."""
+        return tuple(tuple(d for d in self.doors if s.id in d.sectors) for s in self.sectors)
+
+    @cached_property
+    def portals(self) -> tuple[tuple[Wall, ...], ...]:
+        """Per sector: the walls it shares open with a linked sector."""
+        return tuple(tuple(w for (a, _), w in self._walls.items() if a == v)
+                     for v in range(self.n_sectors))
 
     # ---- vertices -----------------------------------------------------------
 

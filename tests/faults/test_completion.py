@@ -9,6 +9,7 @@ door). See docs/protocol.md, "Contention and failures".
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
 import random
 import signal
@@ -22,6 +23,7 @@ import pytest
 
 from shared.core.logsim import simulate
 from tests.faults.harness import Team
+from tests.unit.test_exits import corridor
 from worldsim.physics import draw_doors
 
 pytestmark = [pytest.mark.timeout(300), pytest.mark.slow]
@@ -215,3 +217,17 @@ def test_other_layouts_end_with_the_outcome_their_doors_allow(tmp_path, layout, 
         else:  # a body can only take more away than the closed doors do
             assert set(logical.unreachable) <= set(end.unreachable)
             _check_outcome(team, end, [r for r in ids if r not in victims])
+
+
+def test_a_corridor_1_m_wide_with_doors_facing_each_other_is_explored(tmp_path):
+    """Across a 1 m corridor the straight exit of a door lies in the disc of the door
+    facing it: robots shuttled between the two doors, stage after stage, until the run's
+    timeout. Each exit now turns to where the robot stands in the corridor."""
+    path = tmp_path / "corridor-1m.json"
+    path.write_text(json.dumps(corridor(1.0, rooms=3)))
+    with Team(tmp_path, world=str(path)) as team:
+        team.start()
+        end = team.wait_end(150)
+        print(f"\ncorridor 1 m: END {end.status} {end.unreachable} after {end.stages} stages")
+        assert (end.status, end.unreachable) == ("complete", ())
+        assert end.stages < 60
