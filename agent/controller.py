@@ -412,6 +412,7 @@ class Controller:
         self._rays = _Rays(self.walls, self.sensor_range + self.radius)
         self._doors = tuple(self._door_geom(model, j) for j in range(len(world.doors)))
         self._bodies: tuple[tuple[float, float], ...] = ()
+        self._goal: tuple[float, float] | None = None  # the running operator's, or the last one's
         self._reset(None, WAIT, (0.0, 0.0, 0.0), 0.0)
 
     # ---- public API -----------------------------------------------------------
@@ -568,7 +569,7 @@ class Controller:
             return self._door.c
         end = m.end_point(vertex, a, p)
         if a.op == TD:  # beyond the disc and its hysteresis, slid clear of bodies
-            pt = exit_point(m, vertex, a.target, self._bodies)
+            pt = exit_point(m, vertex, a.target, self._bodies, toward=self._goal)
             if pt is not None:
                 return pt
             d = self._door

@@ -27,7 +27,11 @@ logs and broadcasts in order. The rules are those of docs/protocol.md:
   "timeout" of an action on edge (v, t) counts one failure of that edge (the stage
   input's `blocked`; the planners weigh and then leave out failing edges), a failure
   count returns to 0 when a pose shows a robot crossing the edge, and an edge that failed
-  MAX_TRIES times in all stays counted for the rest of the run;
+  MAX_TRIES times in all stays counted for the rest of the run; a `vertex` event of an
+  action on edge (v, t) that took its robot into a third vertex u counts one failure of
+  (v, t) too once the same robot has taken that action from v into u DETOUR_FREE times
+  (a loop, not a chance: a door disc that closes a narrow corridor, entered, left
+  backwards, entered again), so no such loop runs forever;
 - robots with a pose that are not members (their agents left) are the stage's bodies;
 - a stage triggered by an event of tick T is formed once every member's pose has reached
   tick T (in lockstep the world waits for the event's robot), so its positions are those
@@ -54,6 +58,7 @@ from shared.core.world import Point, World
 __all__ = [
     "NewStage", "RunEnd", "Report", "Output", "RobotView", "CoordinatorState",
     "COMPLETE", "UNREACHABLE", "BELIEF_FLOOR", "BELIEF_FACTOR", "SENDER", "MAX_TRIES",
+    "DETOUR_FREE",
     "DOOR_EVIDENCE_M", "POSE_HISTORY", "POSE_MAX_AGE",
 ]
 
@@ -62,6 +67,7 @@ BELIEF_FACTOR = 4  # o := o / 4 on a failed event naming the door
 BELIEF_FLOOR = 0.01  # below this a door is known closed (o = 0)
 SENDER = "coordinator"
 MAX_TRIES = 2 * TRIES  # failures of one edge over the whole run after which it stays out
+DETOUR_FREE = 2  # times a robot's action may end up in the same third vertex uncounted
 # a robot reporting door D closed must stand this close to D's centre (the controller
 # judges a door within 1.3 m of it; the rest is margin for the robot's own size)
 DOOR_EVIDENCE_M = 2.0
@@ -187,16 +193,16 @@ class CoordinatorState:
         self._planner = Planner(world)
         self.failures: dict[tuple[str, str], int] = {}  # edge -> failures since last crossed
         self.tries: Counter[tuple[str, str]] = Counter()  # edge -> failures in the whole run
-        # events of the current stage waiting for poses (under `route` for routes too, at
-        # most ROUTES_WAIT_S; with holds for the tick's other events, at most HOLD_WAIT_S),
-        # in arrival order; the first one the poses back forms the stage
+        # events of the stage waiting for poses (`route`: routes too, <= ROUTES_WAIT_S; holds:
+        # the tick's other events, <= HOLD_WAIT_S) in arrival order; the first backed forms it
         self._deferred: tuple[list[Event], float] | None = None  # (events, when the first came)
         # lockstep worldsim says who holds a tick (`Held`, learned from its world state):
         # then the stage of a tick's events waits for all of them and is formed from the
         # lowest robot id's, so it does not depend on which arrives first
         self.holds = False
         self._held: dict[int, tuple[int, ...]] = {}  # tick -> robots holding it
-        self._failed: list[Event] = []  # failed events of the current stage, not learned yet
+        self._failed: list[Event] = []  # failed and vertex events of the stage, not learned yet
+        self._detours: Counter[tuple[int, str, str, str]] = Counter()  # (robot, v, t, u) -> times
         self.held = False  # the adapter holds the first stage back (restart recovery)
         self.world_lost = False  # worldsim went away mid-run; restage from its new poses
 
@@ -588,7 +594,9 @@ class CoordinatorState:
         sensors saw is that robot: the failure counts on the edge, like a timeout."""
         cur, failed, self._failed = self.current, self._failed, []
         for ev in failed:
-            if ev.door and ev.door not in self.beliefs:
+            if ev.event == "vertex":
+                self._learn_detour(ev, cur)
+            elif ev.door and ev.door not in self.beliefs:
                 self.drops["event_unknown_door"] += 1
             elif ev.door and not self._door_evident(ev):
                 self.drops["event_door_far"] += 1  # no evidence for the door: an edge failure
@@ -604,6 +612,17 @@ class CoordinatorState:
         return any(v.pose is not None and r != but
                    and (v.pose.x - d.cx) ** 2 + (v.pose.y - d.cy) ** 2 < reach ** 2
                    for r, v in self.robots.items())
+
+    def _learn_detour(self, ev: Event, cur: NewStage) -> None:
+        """A robot's action on edge (v, t) took it into a third vertex u: past DETOUR_FREE
+        times for the same robot, v, t and u, a failure of (v, t)."""
+        if not ev.target:  # a waiting robot pushed aside: no action, no edge
+            return
+        me = next(m for m in cur.input.members if m.robot == ev.robot)
+        key = (ev.robot, me.vertex, ev.target, ev.vertex)
+        self._detours[key] += 1
+        if self._detours[key] > DETOUR_FREE:
+            self._learn_timeout(ev, cur)
 
     def _learn_timeout(self, ev: Event, cur: NewStage) -> None:
         """One more failure of the edge the robot's action was on (no cause is known)."""
@@ -642,7 +661,7 @@ class CoordinatorState:
         if p.vertex != ev.vertex:
             self.drops["event_vertex_mismatch"] += 1
             return False
-        if ev.event == "failed":
+        if ev.event in ("failed", "vertex"):
             self._failed.append(ev)  # learned from at the restage, by its own rule
         return True
 

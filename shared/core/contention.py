@@ -38,12 +38,18 @@ def blocking_doors(world: World, stage: StageInput) -> tuple[str, ...]:
     return tuple(out)
 
 
-def exit_point(model: Model, dv: int, sv: int, bodies) -> tuple[float, float] | None:
+def exit_point(model: Model, dv: int, sv: int, bodies,
+               toward: tuple[float, float] | None = None) -> tuple[float, float] | None:
     """Where a TraverseDoor from door vertex dv into sector sv ends: EXIT_BEYOND past the
     disc along the door's normal, slid across the door's width (nearest the centre line
     first), then turned off the normal (`_EXIT_TURNS`), to the first point where a robot
     stands in sv (`standable`) without touching a body; None when there is no such
-    point (bodies block the exit; with no bodies the world check refuses the door)."""
+    point (bodies block the exit, or the sector leaves no room beyond the disc).
+
+    `toward` (a robot's own controller only, never a replica): where the straight exit is
+    no place to stand, the exit nearest that point of all that are. A robot that drove
+    into a door disc on its way along a narrow corridor leaves it on its way on, instead
+    of where the first candidate lies, behind it, and into the disc again."""
     door = model.door_of(dv)
     ex, ey = model.exit_point(dv, sv)
     nx, ny = (ex - door.cx) / door.radius, (ey - door.cy) / door.radius
@@ -56,11 +62,13 @@ def exit_point(model: Model, dv: int, sv: int, bodies) -> tuple[float, float] | 
     for a in _EXIT_TURNS:
         c, s = math.cos(a), math.sin(a)
         points.append((door.cx + reach * (nx * c - ny * s), door.cy + reach * (ny * c + nx * s)))
-    for x, y in points:
-        if standable(model, sv, dv, x, y) and \
-                all(math.hypot(x - b[0], y - b[1]) >= rd for b in bodies):
-            return (x, y)
-    return None
+    fits = [(x, y) for x, y in points if standable(model, sv, dv, x, y)
+            and all(math.hypot(x - b[0], y - b[1]) >= rd for b in bodies)]
+    if not fits:
+        return None
+    if toward is None or standable(model, sv, dv, *points[0]):
+        return fits[0]
+    return min(fits, key=lambda p: math.hypot(p[0] - toward[0], p[1] - toward[1]))
 
 
 def standable(model: Model, sv: int, dv: int, x: float, y: float) -> bool:

@@ -231,3 +231,18 @@ def test_a_corridor_1_m_wide_with_doors_facing_each_other_is_explored(tmp_path):
         print(f"\ncorridor 1 m: END {end.status} {end.unreachable} after {end.stages} stages")
         assert (end.status, end.unreachable) == ("complete", ())
         assert end.stages < 60
+
+
+def test_a_corridor_that_door_discs_close_ends_instead_of_looping(tmp_path):
+    """A 0.8 m corridor: at every door the disc leaves no room to pass, so a robot going
+    along it drives into the door's vertex, leaves it backwards (the only exit that
+    stands clear of the next door), sets off again and drives into it again: 1700 stages
+    in 200 s until the run's timeout. That loop now counts as failures of the robot's
+    edge and the run ends with what is left."""
+    path = tmp_path / "corridor-0.8m.json"
+    path.write_text(json.dumps(corridor(0.8, rooms=5, offset=0.9, extra=[("c2", 6.4, 3.4)])))
+    with Team(tmp_path, world=str(path)) as team:
+        team.start()
+        end = team.wait_end(150)
+        print(f"\ncorridor 0.8 m: END {end.status} {end.unreachable} after {end.stages} stages")
+        assert end.status in ("complete", "unreachable") and end.stages < 150

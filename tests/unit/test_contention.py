@@ -10,7 +10,7 @@ import math
 import pytest
 
 from agent.parking import DOOR_CLEAR, PORTAL_CLEAR, ROBOT_CLEAR, park_spots
-from coordinator.state import MAX_TRIES, NewStage
+from coordinator.state import DETOUR_FREE, MAX_TRIES, NewStage
 from shared.core.actions import FD, GT, TD, WAIT, Action
 from shared.core.contention import blocking_doors, edge_failures, share_doors
 from shared.core.model import TRIES, Model
@@ -19,7 +19,7 @@ from shared.core.quant import qpos
 from shared.core.stage import Body, Member, StageInput
 from shared.core.worldfile import load_world, parse_world
 from shared.wire.messages import Event
-from tests.unit.test_coordinator import TINY, pose, stages, started
+from tests.unit.test_coordinator import START, TINY, pose, stages, started
 
 pytestmark = pytest.mark.timeout(60)
 
@@ -242,6 +242,52 @@ def test_a_repeated_timeout_weighs_then_excludes_its_edge_and_the_run_ends_unrea
     # the third timeout leaves the only route out: no route left, the run ends and names them
     assert _timeout(s, 1, "d12", tick=10) == []
     assert s.ended.end.status == "unreachable" and s.ended.end.unreachable == ("s2", "s3")
+
+
+def _moved(s, robot, kind, vertex, x, y, tick, target):
+    """Robot `robot` seen at (x, y) in `vertex` at `tick`, and its event of that; the
+    stage it forms (or [])."""
+    cur = s.current.input
+    for m in cur.members:
+        if m.robot != robot:
+            s.on_pose(pose(m.robot, tick=tick), 0.0, m.robot)
+    s.on_pose(pose(robot, vertex=vertex, x=x, y=y, tick=tick), 0.0, robot)
+    ev = Event(sender=str(robot), robot=robot, epoch=cur.epoch, stage=cur.stage, event=kind,
+               vertex=vertex, x_um=qpos(x), y_um=qpos(y), tick=tick, target=target)
+    return [o for o in s.on_event(ev, 0.0, robot) if isinstance(o, NewStage)]
+
+
+def test_an_action_that_keeps_taking_its_robot_into_the_same_third_vertex_fails_its_edge(world):
+    """Robot 2's FindDoor d23 from s2 takes it into d12 again and again (a disc that closes
+    a narrow corridor, left backwards and entered again): from the third time on, each
+    counts as a failure of (s2, d23), until the edge is out and the run ends."""
+    s = started(world, 2)
+    tick, blocked = 2, []
+    for _ in range(DETOUR_FREE + TRIES):
+        out = _moved(s, 2, "vertex", "d12", 4.1, 2.0, tick, "d23")  # into d12 instead
+        blocked.append(dict(((a, b), c) for a, b, c in out[0].input.blocked).get(("s2", "d23"))
+                       if out else "end")
+        if out:
+            _moved(s, 2, "done", "s2", 5.0, 1.0, tick + 1, "s2")  # back in s2, the same action
+        tick += 2
+    assert blocked == [None] * DETOUR_FREE + [1, 2, "end"]
+    assert s.ended.end.status == "unreachable" and s.ended.end.unreachable == ("s3",)
+
+
+def test_a_detour_counts_per_robot_and_a_waiting_robot_pushed_aside_never(world):
+    """Robots 1 and 3 each run into s2 on their way to d12 twice (four times in all, one
+    key each: nothing counts); robot 2, waiting, is pushed into d23 three times."""
+    s = started(world, 3)
+    tick = 2
+    for robot, target, into, at in ((1, "d12", "s2", (4.8, 1.0)), (3, "d12", "s2", (4.8, 3.0)),
+                                    (1, "d12", "s2", (4.8, 1.0)), (3, "d12", "s2", (4.8, 3.0)),
+                                    (2, "", "d23", (7.9, 2.0)), (2, "", "d23", (7.9, 2.0)),
+                                    (2, "", "d23", (7.9, 2.0))):
+        v0, x0, y0 = START[robot]
+        assert _moved(s, robot, "vertex", into, *at, tick, target)
+        assert _moved(s, robot, "done", v0, x0, y0, tick + 1, v0)
+        tick += 2
+    assert s.failures == {} and s.current.input.blocked == () and not s.drops["event_bad_target"]
 
 
 def test_a_crossing_restores_an_edge_until_it_failed_max_tries_times(world):

@@ -16,18 +16,21 @@ from shared.core.worldfile import load_world, parse_world
 from shared.core.worldgen import generate, generate_layout
 
 
-def corridor(width: float, rooms: int = 3, offset: float = 0.0) -> dict:
+def corridor(width: float, rooms: int = 3, offset: float = 0.0, extra=()) -> dict:
     """Rooms 3 x 3 m south and north of a corridor `width` m wide, one corridor part
     per room pair (linked), each room's door at its middle; the north doors shifted
-    east by `offset` m. Two robots, in the first south and the last north room."""
+    east by `offset` m. Robots in the first south and the last north room, then one at
+    each (sector, x, y) of `extra`."""
     secs, doors, links = [], [], []
     north = 3.0 + width
     for i in range(rooms):
         x0 = 3.0 * i
-        for sid, y0, y1 in ((f"s{i}", 0.0, 3.0), (f"c{i}", 3.0, north), (f"n{i}", north, north + 3.0)):
+        for sid, y0, y1 in ((f"s{i}", 0.0, 3.0), (f"c{i}", 3.0, north),
+                            (f"n{i}", north, north + 3.0)):
             secs.append({"id": sid, "kind": "corridor" if sid[0] == "c" else "room",
                          "rect": [x0, y0, x0 + 3.0, y1]})
-        doors.append({"id": f"ds{i}", "centre": [x0 + 1.5, 3.0], "open_probability": 1.0, "sectors": [f"s{i}", f"c{i}"]})
+        doors.append({"id": f"ds{i}", "centre": [x0 + 1.5, 3.0], "open_probability": 1.0,
+                      "sectors": [f"s{i}", f"c{i}"]})
         doors.append({"id": f"dn{i}", "centre": [x0 + 1.5 + offset, north], "open_probability": 1.0,
                       "sectors": [f"n{i}", f"c{i}"]})
         if i:
@@ -37,7 +40,9 @@ def corridor(width: float, rooms: int = 3, offset: float = 0.0) -> dict:
             "parameters": {"a": 3.0, "R": 20.0, "door_radius": 0.5, "robot_diameter": 0.55,
                            "portal_clearance": 0.5},
             "sectors": secs, "doors": doors, "links": links,
-            "robots": [{"id": 1, "start": "s0"}, {"id": 2, "start": f"n{rooms - 1}"}]}
+            "robots": [{"id": 1, "start": "s0"}, {"id": 2, "start": f"n{rooms - 1}"}]
+            + [{"id": 3 + k, "start": sid, "position": [x, y]}
+               for k, (sid, x, y) in enumerate(extra)]}
 
 
 def exits(world):
@@ -112,3 +117,23 @@ def test_an_exit_moves_past_a_body_and_is_none_once_bodies_fill_every_place():
         bodies.append(p)
     assert p is None and len(bodies) >= 2  # places on both sides of the facing door
     assert min(b[0] for b in bodies) < 1.5 < max(b[0] for b in bodies)
+
+
+def test_a_robot_leaves_a_door_it_ran_into_on_its_way_on_where_the_straight_exit_fails():
+    """`toward` (the controller's last goal): in a 1 m corridor the exit of a door is the
+    one nearest where the robot was going, on either side of the facing door; where the
+    straight exit stands (a 2 m corridor), it is that one whatever the robot's way."""
+    for width, turns in ((1.0, True), (2.0, False)):
+        w = parse_world(json.dumps(corridor(width)))
+        m = Model(w)
+        ds1, c1 = m.index["ds1"], m.index["c1"]
+        d = m.door_of(ds1)
+        first = exit_point(m, ds1, c1, ())
+        east = exit_point(m, ds1, c1, (), toward=(8.0, 3.5))
+        west = exit_point(m, ds1, c1, (), toward=(1.0, 3.5))
+        if turns:
+            assert west[0] < d.cx < east[0]
+            assert all(standable(m, c1, ds1, *p) for p in (first, east, west))
+        else:
+            assert first == east == west
+            assert first == pytest.approx((d.cx, d.cy + d.radius + EXIT_BEYOND))
