@@ -10,7 +10,8 @@ when it is full), `--back-door P` (the probability of a door into the room behin
 default 0.2), `--planner`, `--rtf` (worldsim paced, not in lockstep) and `--body ros2` take
 the sweep beyond the default offices and runs, and `--layout grid|chain|comb|hall` beyond
 offices (worldgen --layout: other shapes of the same size; the paper office stays as it is;
-`--repeats` keeps its own world, planner and lockstep).
+`--repeats` keeps its own world, planner and lockstep), and `--corridor W` narrows (or
+widens) the generated offices' corridors (worldgen --corridor).
 Per run it records the physical outcome (status and unreachable
 set from the coordinator's summary), the simulated completion time, stages, failed stages
 and wall time, and compares them with the expected outcome: the logical simulator
@@ -91,7 +92,7 @@ class Cell:
 
 def make_world(kind: str, rooms: int, seed: int, robots: int, folder: Path,
                same_sector: bool = False, back_door: float | None = None,
-               layout: str = "office") -> Path | None:
+               layout: str = "office", corridor: float | None = None) -> Path | None:
     """The world file of a cell (None when worldgen cannot place K robots)."""
     if kind == "paper":
         return Path("paper-office")
@@ -100,6 +101,8 @@ def make_world(kind: str, rooms: int, seed: int, robots: int, folder: Path,
         flags, tag = flags + ["--same-sector"], "-ss"
     if back_door is not None:
         flags, tag = flags + ["--back-door", f"{back_door:g}"], tag + f"-bd{back_door:g}"
+    if corridor is not None:
+        flags, tag = flags + ["--corridor", f"{corridor:g}"], tag + f"-cw{corridor:g}"
     out = folder / f"{layout}-{rooms}r-s{seed}-k{robots}{tag}.json"
     res = subprocess.run([*NASHTEAM, "worldgen", "--rooms", str(rooms), "--seed", str(seed),
                           "--robots", str(robots), *flags, "-o", str(out)], capture_output=True,
@@ -156,7 +159,7 @@ def sweep(args) -> list[Cell]:
         folder = Path(tmp)
         for kind, rooms, seed, k in cells(args):
             path = make_world(kind, rooms, seed, k, folder, args.same_sector, args.back_door,
-                              args.layout)
+                              args.layout, args.corridor)
             if path is None:
                 print(f"skip rooms={rooms} seed={seed} K={k}: worldgen cannot place {k} robots",
                       flush=True)
@@ -305,6 +308,8 @@ def main() -> int:
                         "default 0.2)")
     p.add_argument("--layout", default="office", choices=LAYOUTS,
                    help="generated worlds' shape (worldgen --layout)")
+    p.add_argument("--corridor", type=float, default=None, metavar="W",
+                   help="generated offices' corridor width in m (worldgen --corridor, default 2)")
     p.add_argument("--planner", default="game", help="the planner of every run")
     p.add_argument("--rtf", type=float, default=None,
                    help="pace worldsim at this real-time factor instead of lockstep")
@@ -313,8 +318,9 @@ def main() -> int:
     args = p.parse_args()
     if args.back_door is not None and not 0.0 <= args.back_door <= 1.0:
         p.error(f"--back-door {args.back_door:g}: a probability is in [0, 1]")
-    if args.back_door is not None and args.layout != "office":
-        p.error(f"--back-door applies to the office layout only, not --layout {args.layout}")
+    for flag, v in (("--back-door", args.back_door), ("--corridor", args.corridor)):
+        if v is not None and args.layout != "office":
+            p.error(f"{flag} applies to the office layout only, not --layout {args.layout}")
     results = sweep(args)
     rep = repeats(args) if args.repeats else None
     text = report(results, rep, args)
@@ -323,8 +329,8 @@ def main() -> int:
         OUT.mkdir(parents=True, exist_ok=True)
         custom = (tuple(args.rooms), tuple(args.seeds), tuple(args.teams), args.paper,
                   args.sim_seed, args.same_sector, args.back_door, args.layout, args.planner,
-                  _run_flags(args)) != (ROOMS, SEEDS, TEAMS, True, 0, False, None, "office",
-                                        "game", ())
+                  _run_flags(args), args.corridor) != (ROOMS, SEEDS, TEAMS, True, 0, False, None,
+                                                       "office", "game", (), None)
         name = "completion-quick" if args.quick else (
             "completion-custom" if custom else "completion")  # the default sweep's files stay
         (OUT / f"{name}.md").write_text(text)

@@ -38,6 +38,8 @@ def configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("--back-door", type=float, default=None, metavar="P",
                    help="probability of a door into the room behind in the next corridor "
                         "block (office layout; default 0.2)")
+    p.add_argument("--corridor", type=float, default=None, metavar="W",
+                   help="the corridors' width in metres (office layout; default 2; 1 to 10)")
     p.add_argument("--name", default=None, help="world name (default <layout>-<N>r-s<S>)")
     p.add_argument("-o", "--output", required=True, metavar="FILE", help="file to write ('-': stdout)")
 
@@ -45,7 +47,8 @@ def configure(p: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     office = args.layout == "office"
     for flag, given, fix in (("--vertices", args.vertices is not None, "give --rooms"),
-                             ("--back-door", args.back_door is not None, "leave it out")):
+                             ("--back-door", args.back_door is not None, "leave it out"),
+                             ("--corridor", args.corridor is not None, "leave it out")):
         if given and not office:
             raise UsageError(f"{flag} applies to the office layout only, not "
                              f"--layout {args.layout}; {fix}")
@@ -60,7 +63,8 @@ def run(args: argparse.Namespace) -> int:
     try:
         world = generate_layout(args.layout, rooms, args.seed, robots=args.robots,
                                 same_sector=args.same_sector,
-                                back_door=back_door if office else 0.0, name=args.name)
+                                back_door=back_door if office else 0.0, name=args.name,
+                                **({} if args.corridor is None else {"corridor": args.corridor}))
     except ValueError as e:
         raise UsageError(str(e)) from None
     text = json.dumps(to_json(world), indent=1) + "\n"

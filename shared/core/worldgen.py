@@ -36,9 +36,9 @@ __all__ = ["generate", "generate_layout", "LAYOUTS", "to_json", "rooms_for_verti
 
 _ROOM_W = 4.0  # room (and corridor part) width along the corridor
 _ROOM_H = 3.0  # room depth
-_CORR_H = 2.0  # corridor width
+_CORR_H = 2.0  # corridor width (the default)
+_MAX_CORRIDOR = 10.0
 _SPINE_W = 2.0  # spine (cross corridor) width
-_BLOCK_H = 2 * _ROOM_H + _CORR_H
 _GRID_ROOM = 4.0  # grid: square rooms
 _CHAIN_H = 5.0  # chain: room depth (north-south); widths are drawn
 _COMB_DEPTH = 5.0  # comb: room depth between the two corridors
@@ -50,7 +50,8 @@ def generate(rooms: int, seed: int, robots: int = 3, *, columns: int | None = No
              same_sector: bool = False, second_door: float = 0.3, low_open: float = 0.1,
              clutter: float = 0.8, symmetric: bool = False, door_radius: float = 0.5,
              a: float = 3.0, reward: float = 20.0, robot_diameter: float = 0.55,
-             name: str | None = None, back_door: float = 0.0) -> World:
+             name: str | None = None, back_door: float = 0.0,
+             corridor: float = _CORR_H) -> World:
     """A random office with `rooms` rooms and `robots` robots, fixed by `seed`.
 
     Parameters
@@ -67,6 +68,8 @@ def generate(rooms: int, seed: int, robots: int = 3, *, columns: int | None = No
     clutter: room clutter is drawn from {0, 0.1, ..., clutter}; corridors have none.
     back_door: probability that a north room has a door into the south room of the next
         corridor block behind it (rooms with three doors, shortcuts between corridors).
+    corridor: the corridors' width (m; the spines stay 2 m), at least two door radii: the
+        doors of the rooms on both sides may face each other.
     symmetric: a mirror-symmetric office (north rooms mirror south rooms about each
         corridor's axis; one clutter value, doors at the rooms' middles, no second doors,
         every door open), which makes many exact cost ties.
@@ -75,19 +78,23 @@ def generate(rooms: int, seed: int, robots: int = 3, *, columns: int | None = No
         raise ValueError("an office needs at least one room")
     if robots < 0:
         raise ValueError("the number of robots cannot be negative")
+    if not 2 * door_radius <= corridor <= _MAX_CORRIDOR:
+        raise ValueError(f"a corridor of {corridor:g} m: give {2 * door_radius:g} to "
+                         f"{_MAX_CORRIDOR:g} m (two door radii: doors may face each other)")
     rng = random.Random(seed)
     cols = columns or min(12, max(1, math.ceil(rooms / 2)))
     blocks = math.ceil(rooms / (2 * cols))
     width = _SPINE_W + cols * _ROOM_W + (_SPINE_W if blocks > 1 else 0.0)
     office = _Office(rng, symmetric=symmetric, low_open=low_open, clutter=clutter,
-                     door_radius=door_radius)
+                     door_radius=door_radius, corridor=corridor)
     office.add_blocks(rooms, cols, blocks, width, second_door)
     if back_door > 0.0 and not symmetric:
         office.add_back_doors(back_door)
     sectors, doors, links = office.sectors, office.doors, office.links
     starts = _place(rng, sectors, doors, links, robots, same_sector, robot_diameter)
     params = Params(a=a, reward=reward, robot_diameter=robot_diameter, portal_clearance=0.5)
-    return World(name=name or f"office-{rooms}r-s{seed}", width=width, height=blocks * _BLOCK_H,
+    return World(name=name or f"office-{rooms}r-s{seed}", width=width,
+                 height=blocks * office.block_h,
                  sectors=tuple(sectors), doors=tuple(doors), links=tuple(links),
                  robots=tuple(starts), goal=tuple(s.id for s in sectors), params=params,
                  description=f"generated office: {rooms} rooms, {blocks} corridor(s) of "
@@ -101,16 +108,17 @@ def generate_layout(layout: str, rooms: int, seed: int, robots: int = 3, *,
                     same_sector: bool = False, low_open: float = 0.1, clutter: float = 0.8,
                     door_radius: float = 0.5, a: float = 3.0, reward: float = 20.0,
                     robot_diameter: float = 0.55, name: str | None = None,
-                    back_door: float = 0.0) -> World:
+                    back_door: float = 0.0, corridor: float = _CORR_H) -> World:
     """A random world of one of the `LAYOUTS` with `rooms` rooms, fixed by `seed`.
 
-    `office` is `generate` (the only layout `back_door` applies to). The others draw
+    `office` is `generate` (the only layout `back_door` and `corridor` apply to). The others draw
     doors, open probabilities and clutter as offices do and place robots the same way.
     """
     if layout == "office":
         return generate(rooms, seed, robots, same_sector=same_sector, low_open=low_open,
                         clutter=clutter, door_radius=door_radius, a=a, reward=reward,
-                        robot_diameter=robot_diameter, name=name, back_door=back_door)
+                        robot_diameter=robot_diameter, name=name, back_door=back_door,
+                        corridor=corridor)
     if layout not in _SHAPES:
         raise ValueError(f"unknown layout {layout!r}; use one of {', '.join(LAYOUTS)}")
     if rooms < 1:
@@ -224,8 +232,10 @@ class _Office:
     """An office being built: sectors, doors and links in file order, all drawn from one rng."""
 
     def __init__(self, rng: random.Random, *, symmetric: bool, low_open: float, clutter: float,
-                 door_radius: float):
+                 door_radius: float, corridor: float = _CORR_H):
         self.rng = rng
+        self.corridor = corridor  # office corridors' width
+        self.block_h = 2 * _ROOM_H + corridor  # a corridor block: rooms, corridor, rooms
         self.symmetric = symmetric
         self.low_open = low_open
         self.clutter = clutter
@@ -267,25 +277,25 @@ class _Office:
     def _corridor(self, b: int, cols: int, width: float,
                   east: bool) -> tuple[Sector, list[Sector], Sector | None]:
         """Block b's west spine part, corridor parts and east spine part, linked in a row."""
-        yb = b * _BLOCK_H
+        yb = b * self.block_h
         yc = yb + _ROOM_H
-        west = self._sector("corridor", (0.0, yb, _SPINE_W, yb + _BLOCK_H), 0.0)
+        west = self._sector("corridor", (0.0, yb, _SPINE_W, yb + self.block_h), 0.0)
         parts = [self._sector("corridor", (_SPINE_W + k * _ROOM_W, yc,
-                                           _SPINE_W + (k + 1) * _ROOM_W, yc + _CORR_H), 0.0)
+                                           _SPINE_W + (k + 1) * _ROOM_W, yc + self.corridor), 0.0)
                  for k in range(cols)]
         self.links += [(west.id, parts[0].id)] + _chain(parts)
         if not east:
             return west, parts, None
-        spine = self._sector("corridor", (width - _SPINE_W, yb, width, yb + _BLOCK_H), 0.0)
+        spine = self._sector("corridor", (width - _SPINE_W, yb, width, yb + self.block_h), 0.0)
         self.links.append((parts[-1].id, spine.id))
         return west, parts, spine
 
     def _rooms(self, b: int, side: str, parts: list[Sector],
                present: int) -> list[Sector | None]:
         """Block b's first `present` rooms on one side, each with a door onto its corridor part."""
-        yb = b * _BLOCK_H
+        yb = b * self.block_h
         yc = yb + _ROOM_H  # the corridor's south wall
-        wall_y = yc if side == "south" else yc + _CORR_H
+        wall_y = yc if side == "south" else yc + self.corridor
         row: list[Sector | None] = []
         for k, part in enumerate(parts):
             if k >= present:
@@ -293,7 +303,7 @@ class _Office:
                 continue
             xa, xb = _SPINE_W + k * _ROOM_W, _SPINE_W + (k + 1) * _ROOM_W
             rect = ((xa, yb, xb, yc) if side == "south"
-                    else (xa, yc + _CORR_H, xb, yb + _BLOCK_H))
+                    else (xa, yc + self.corridor, xb, yb + self.block_h))
             c = self._sym_clutter if self.symmetric else self._draw_clutter()
             room = self._sector("room", rect, c)
             row.append(room)

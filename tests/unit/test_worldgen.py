@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
 
 import pytest
 
@@ -198,3 +199,29 @@ def test_worldgen_command_layouts(tmp_path):
     assert not (tmp_path / "long.json").exists()
     w = generate_layout("chain", 2000, 1, robots=1)
     parse_world(json.dumps(to_json(w)), "chain-2000")
+
+
+@pytest.mark.parametrize("width", [1.0, 1.2, 1.5, 3.5])
+def test_offices_with_narrow_or_wide_corridors_parse_and_a_logical_team_explores_them(width):
+    for rooms, seed in ((5, 1), (14, 2), (30, 3)):
+        w = generate(rooms, seed, robots=4, corridor=width)
+        parse_world(json.dumps(to_json(w)), f"office-{width}")
+        corridors = {s.id for s in w.sectors if s.kind == "corridor"}
+        parts = [s for s in w.sectors if s.id in corridors and s.xmax - s.xmin == 4.0]
+        assert parts and all(s.ymax - s.ymin == pytest.approx(width) for s in parts)
+        assert w.height == pytest.approx(math.ceil(rooms / (2 * min(12, math.ceil(rooms / 2))))
+                                         * (6.0 + width))
+        assert simulate(w, "event", robots=tuple(r.id for r in w.robots)).status == "complete"
+    assert _digest(generate(14, 2, robots=4, corridor=2.0)) == _digest(generate(14, 2, robots=4))
+
+
+def test_worldgen_corridor_flag(tmp_path):
+    out = tmp_path / "narrow.json"
+    assert main(["worldgen", "--rooms", "9", "--seed", "4", "--corridor", "1.1",
+                 "-o", str(out)]) == 0
+    w = parse_world(out.read_text(), str(out))
+    assert {round(s.ymax - s.ymin, 6) for s in w.sectors if s.kind == "corridor"
+            and s.xmax - s.xmin == 4.0} == {1.1}
+    for bad in (["--corridor", "0.9"], ["--corridor", "10.5"], ["--corridor", "nan"],
+                ["--layout", "chain", "--corridor", "1.2"]):
+        assert main(["worldgen", "--rooms", "9", "--seed", "4", *bad, "-o", str(out)]) == 2
