@@ -8,6 +8,7 @@ failures"). With no bodies and no failures they change nothing.
 from __future__ import annotations
 
 import math
+import weakref
 
 from shared.core.actions import WAIT, Action
 from shared.core.model import TRIES, Model
@@ -22,7 +23,8 @@ EXIT_BEYOND = 0.22  # m beyond the door's radius at which a TraverseDoor's drive
 _EXIT_SLIDE = 9  # candidate exit points across the door's width
 # then turned off the door's normal, 10 to 80 degrees either way: a sector too shallow
 # for the straight exit (a narrow corridor) or a door facing it across the sector
-_EXIT_TURNS = tuple(sign * math.radians(10 * k) for k in range(1, 9) for sign in (1, -1))
+_EXIT_TURNS = tuple((math.cos(a), math.sin(a)) for a in
+                    (sign * math.radians(10 * k) for k in range(1, 9) for sign in (1, -1)))
 WALL_CLEAR = 0.05  # m beyond the robot radius a planned path keeps from known walls
 DISC_CLEAR = 0.08  # m beyond a door's radius a planned path keeps from its centre
 
@@ -50,25 +52,36 @@ def exit_point(model: Model, dv: int, sv: int, bodies,
     no place to stand, the exit nearest that point of all that are. A robot that drove
     into a door disc on its way along a narrow corridor leaves it on its way on, instead
     of where the first candidate lies, behind it, and into the disc again."""
-    door = model.door_of(dv)
-    ex, ey = model.exit_point(dv, sv)
-    nx, ny = (ex - door.cx) / door.radius, (ey - door.cy) / door.radius
-    reach = door.radius + EXIT_BEYOND
+    straight, points = _exits(model, dv, sv)
     rd = model.world.params.robot_diameter
-    w = max(door.radius - rd / 2.0, 0.0)
-    slides = sorted((w * (2 * k / (_EXIT_SLIDE - 1) - 1) for k in range(_EXIT_SLIDE)),
-                    key=lambda o: (abs(o), o))
-    points = [(door.cx + nx * reach - ny * o, door.cy + ny * reach + nx * o) for o in slides]
-    for a in _EXIT_TURNS:
-        c, s = math.cos(a), math.sin(a)
-        points.append((door.cx + reach * (nx * c - ny * s), door.cy + reach * (ny * c + nx * s)))
-    fits = [(x, y) for x, y in points if standable(model, sv, dv, x, y)
-            and all(math.hypot(x - b[0], y - b[1]) >= rd for b in bodies)]
-    if not fits:
-        return None
-    if toward is None or standable(model, sv, dv, *points[0]):
-        return fits[0]
-    return min(fits, key=lambda p: math.hypot(p[0] - toward[0], p[1] - toward[1]))
+    fits = ((x, y) for x, y in points if all(math.hypot(x - b[0], y - b[1]) >= rd for b in bodies))
+    if toward is None or straight:
+        return next(fits, None)
+    return min(fits, key=lambda p: math.hypot(p[0] - toward[0], p[1] - toward[1]), default=None)
+
+
+_EXITS: "weakref.WeakKeyDictionary[Model, dict]" = weakref.WeakKeyDictionary()
+
+
+def _exits(model: Model, dv: int, sv: int) -> tuple[bool, tuple[tuple[float, float], ...]]:
+    """Whether the straight exit stands, and every candidate exit that stands, in order
+    (the world's geometry alone: computed once per model, door and sector)."""
+    memo = _EXITS.setdefault(model, {})
+    got = memo.get((dv, sv))
+    if got is None:
+        door = model.door_of(dv)
+        ex, ey = model.exit_point(dv, sv)
+        nx, ny = (ex - door.cx) / door.radius, (ey - door.cy) / door.radius
+        reach = door.radius + EXIT_BEYOND
+        w = max(door.radius - model.world.params.robot_diameter / 2.0, 0.0)
+        slides = sorted((w * (2 * k / (_EXIT_SLIDE - 1) - 1) for k in range(_EXIT_SLIDE)),
+                        key=lambda o: (abs(o), o))
+        points = [(door.cx + nx * reach - ny * o, door.cy + ny * reach + nx * o) for o in slides]
+        points += [(door.cx + reach * (nx * c - ny * s), door.cy + reach * (ny * c + nx * s))
+                   for c, s in _EXIT_TURNS]
+        got = memo[(dv, sv)] = (standable(model, sv, dv, *points[0]),
+                                tuple(p for p in points if standable(model, sv, dv, *p)))
+    return got
 
 
 def standable(model: Model, sv: int, dv: int, x: float, y: float) -> bool:
