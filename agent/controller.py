@@ -542,7 +542,7 @@ class Controller:
         self._leg = 0
         if self._state != RUNNING:
             self._best = 0.0
-            if park is not None and vertex is not None and not self.model.is_door(vertex):
+            if park is not None and vertex is not None:
                 self._start_park(vertex, p, park)
             return
         m = self.model
@@ -556,11 +556,16 @@ class Controller:
         self._plan(p)
 
     def _start_park(self, vertex: int, p, park) -> None:
+        """Drive to the spot: in the robot's sector, or out of the door it stands in
+        (`agent.parking`: a door believed closed) to its side."""
+        m = self.model
         self._park = (float(park[0]), float(park[1]))
         self._goal = self._park
-        sec = self.model.sectors[vertex]
-        self._obstacles = self._near_obstacles([sec], None)
-        self._candidates = _lattice([(sec.xmin, sec.ymin, sec.xmax, sec.ymax)], self.radius)
+        own = self._doors[vertex - m.n_sectors] if m.is_door(vertex) else None
+        secs = ([m.world.sector(sid) for sid in m.door_of(vertex).sectors] if own is not None
+                else [m.sectors[vertex]])
+        self._obstacles = self._near_obstacles(secs, own)
+        self._candidates = _lattice([(s.xmin, s.ymin, s.xmax, s.ymax) for s in secs], self.radius)
         self._plan(p)
 
     def _goal_point(self, vertex: int, a: Action, p) -> tuple[float, float]:

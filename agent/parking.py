@@ -6,7 +6,9 @@ everyone behind them. `park_spots` gives every robot whose action this stage is 
 spot in its sector that keeps DOOR_CLEAR from every door disc, PORTAL_CLEAR from every
 open shared wall and ROBOT_CLEAR from every other robot, near the sector's walls (out of
 the traffic), nearest to where it stands; None when it stands clear already (or is in a
-door disc, which it may only leave by a planned action). Pure and deterministic: every
+door disc, which it may only leave by a planned action, unless the door is believed
+closed: the model has no way out of it then, and the robot, which came in from one side
+and never passed the door, backs out to that side's exit point). Pure and deterministic: every
 replica computes the same spots from the same stage input and joint action, so robots
 never pick one spot twice (lower ids choose first).
 """
@@ -16,6 +18,7 @@ from __future__ import annotations
 import math
 
 from shared.core.actions import Action
+from shared.core.contention import exit_point
 from shared.core.model import Model
 from shared.core.stage import StageInput
 from shared.core.world import Point, shared_wall
@@ -44,10 +47,14 @@ def park_spots(model: Model, stage: StageInput, actions: tuple[Action, ...],
     waiting = [m for m, a in zip(stage.members, actions) if a.is_wait]
     out: dict[int, Point | None] = {}
     movers = []
+    closed = {d for d, p in stage.beliefs if p == 0}
     for m in waiting:
         v = model.index[m.vertex]
         others = taken + [o.position for o in waiting if o.robot != m.robot]
-        if model.is_door(v) or _clear(model, v, m.position, r, others):
+        if model.is_door(v) and model.door_of(v).id in closed:
+            out[m.robot] = spot = _back_out(model, v, m.position, others)
+            taken.append(spot if spot is not None else m.position)
+        elif model.is_door(v) or _clear(model, v, m.position, r, others):
             out[m.robot] = None
             taken.append(m.position)
         else:
@@ -59,6 +66,17 @@ def park_spots(model: Model, stage: StageInput, actions: tuple[Action, ...],
         out[m.robot] = spot
         taken.append(spot if spot is not None else m.position)
     return out
+
+
+def _back_out(model: Model, v: int, p: Point, others) -> Point | None:
+    """The exit point of door v on the side of p (None when others leave none)."""
+    d = model.door_of(v)
+    a, b = (model.world.sector(s) for s in d.sectors)
+    wall = shared_wall(a, b)
+    i = 1 if wall.axis == "h" else 0  # the coordinate across the wall
+    side = b if (p[i] - wall.at) * (b.centre[i] - wall.at) > 0.0 else a
+    pt = exit_point(model, v, model.index[side.id], others)
+    return None if pt is None else Point(*pt)
 
 
 def _portals(model: Model, v: int):

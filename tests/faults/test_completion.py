@@ -246,3 +246,25 @@ def test_a_corridor_that_door_discs_close_ends_instead_of_looping(tmp_path):
         end = team.wait_end(150)
         print(f"\ncorridor 0.8 m: END {end.status} {end.unreachable} after {end.stages} stages")
         assert end.status in ("complete", "unreachable") and end.stages < 150
+
+
+def test_an_office_with_1_m_corridors_ends_with_what_its_doors_allow(tmp_path):
+    """worldgen --corridor 1: a robot that found a door closed stood in its disc, half
+    the corridor's width, for the rest of the run (the model has no way out of a closed
+    door); a robot coming along timed out behind it three times and the team ended
+    naming three sectors behind open doors. It now backs out of the door to its side."""
+    path = tmp_path / "office-1m.json"
+    subprocess.run([sys.executable, "-m", "shared.cli", "worldgen", "--rooms", "8", "--seed",
+                    "702", "--robots", "3", "--corridor", "1", "-o", str(path)],
+                   check=True, capture_output=True, cwd=ROOT)
+    with Team(tmp_path, world=str(path), seed=91) as team:
+        w = team.world
+        truth = draw_doors(w, team.seed)
+        logical = simulate(dataclasses.replace(w, doors=tuple(d for d in w.doors if truth[d.id])),
+                           "event", robots=tuple(r.id for r in w.robots))
+        team.start()
+        end = team.wait_end(150)
+        print(f"\noffice 1 m corridors: END {end.status} {end.unreachable} after {end.stages} "
+              f"stages; logically {logical.status} {logical.unreachable}")
+        assert not all(truth.values())  # a door drawn closed: robots try it and find it so
+        assert (end.status, set(end.unreachable)) == (logical.status, set(logical.unreachable))

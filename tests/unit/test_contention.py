@@ -12,7 +12,7 @@ import pytest
 from agent.parking import DOOR_CLEAR, PORTAL_CLEAR, ROBOT_CLEAR, park_spots
 from coordinator.state import DETOUR_FREE, MAX_TRIES, NewStage
 from shared.core.actions import FD, GT, TD, WAIT, Action
-from shared.core.contention import blocking_doors, edge_failures, share_doors
+from shared.core.contention import blocking_doors, edge_failures, exit_point, share_doors
 from shared.core.model import TRIES, Model
 from shared.core.planners import Planner
 from shared.core.quant import qpos
@@ -96,6 +96,28 @@ def test_a_moving_robot_gets_no_spot_and_a_robot_in_a_door_stays(corridor):
     acts = (Action(GT, m.index["c2"]), WAIT, WAIT)
     spots = park_spots(m, st, acts)
     assert 1 not in spots and spots[2] is None
+
+
+def test_a_robot_waiting_in_a_door_believed_closed_backs_out_to_the_side_it_came_from(corridor):
+    """A door found closed has no way out in the model (its belief is 0): a robot left
+    waiting in it stood in the opening for the rest of the run, in a 1 m corridor in
+    everyone's way. It backs out to its side's exit point, clear of the others; with the
+    door believed open it stays, as before (it leaves by a planned action)."""
+    m = Model(corridor)
+    closed = tuple((d, 0 if d == "d" else p) for d, p in StageInput.initial(corridor).beliefs)
+    for y, side in ((1.7, "c2"), (2.3, "r")):
+        st = _stage(corridor, [Member.at(1, "c1", (1.0, 1.0)), Member.at(2, "d", (6.1, y)),
+                               Member.at(3, "c2", (5.0, 0.6))], beliefs=closed)
+        spot = park_spots(m, st, (WAIT, WAIT, WAIT))[2]
+        assert spot is not None and m.localise(spot, m.index["d"]) == m.index[side]
+        assert spot == exit_point(m, m.index["d"], m.index[side], [(1.0, 1.0), (5.0, 0.6)])
+        assert park_spots(m, dataclasses.replace(st, beliefs=StageInput.initial(corridor).beliefs),
+                          (WAIT, WAIT, WAIT))[2] is None
+    # a robot where that exit is keeps the backing robot off it
+    st = _stage(corridor, [Member.at(1, "c2", exit_point(m, m.index["d"], m.index["c2"], ())),
+                           Member.at(2, "d", (6.0, 1.8))], beliefs=closed)
+    spot = park_spots(m, st, (WAIT, WAIT))[2]
+    assert math.dist(spot, st.members[0].position) >= corridor.params.robot_diameter
 
 
 # ---- one side at a time through a door ----------------------------------------------
