@@ -7,9 +7,9 @@ randomness, no I/O; the same calls give the same commands.
 
 How an operator drives (see `agent.behaviours` for the behaviours and profiles):
 - Its goal point comes from the reconstruction's termination semantics
-  (`Model.end_point`): FindDoor drives at the door centre, TraverseDoor along the
-  door's normal to beyond its exit point (`shared.core.contention.exit_point`: turned
-  off the normal where a narrow sector or a facing door leaves no room straight on, so
+  (`Model.end_point`): FindDoor drives at the door centre, TraverseDoor to
+  `shared.core.contention.exit_point`, 0.22 m past the disc (along the door's normal, or
+  turned off it where a narrow sector or a facing door leaves no room straight on, so
   the localisation reports the sector), GoTo at the portal and 0.15 m on across it.
 - The straight line from where the robot is to that point is the planned path whenever
   it keeps `robot radius + 0.05` m from every known wall (the map's sector walls with
@@ -573,7 +573,7 @@ class Controller:
         if a.op == FD:
             return self._door.c
         end = m.end_point(vertex, a, p)
-        if a.op == TD:  # beyond the disc and its hysteresis, slid clear of bodies
+        if a.op == TD:  # beyond the disc and its hysteresis, slid (or turned) clear of bodies
             pt = exit_point(m, vertex, a.target, self._bodies, toward=self._goal)
             if pt is not None:
                 return pt

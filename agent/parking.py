@@ -74,7 +74,7 @@ def _back_out(model: Model, v: int, p: Point, others) -> Point | None:
     a, b = (model.world.sector(s) for s in d.sectors)
     wall = shared_wall(a, b)
     i = 1 if wall.axis == "h" else 0  # the coordinate across the wall
-    side = b if (p[i] - wall.at) * (b.centre[i] - wall.at) > 0.0 else a
+    side = b if (p[i] - wall.at) * (b.centre[i] - wall.at) > 0.0 else a  # on the wall: a
     pt = exit_point(model, v, model.index[side.id], others)
     return None if pt is None else Point(*pt)
 
@@ -82,11 +82,6 @@ def _back_out(model: Model, v: int, p: Point, others) -> Point | None:
 def _portals(model: Model, v: int):
     sec = model.sectors[v]
     return [shared_wall(sec, model.sectors[j]) for j in model.succ[v] if not model.is_door(j)]
-
-
-def _doors(model: Model, v: int):
-    sid = model.sectors[v].id
-    return [d for d in model.doors if sid in d.sectors]
 
 
 def _inside(sec, x: float, y: float, r: float) -> bool:
@@ -99,7 +94,7 @@ _DOOR, _ALONG_X, _ALONG_Y, _ROBOT = 0, 1, 2, 3
 
 def _keepouts(model: Model, v: int, others) -> list[tuple]:
     """Sector v's doors, open portals and the `others` as checks for `_keeps_out`."""
-    out: list[tuple] = [(_DOOR, d.cx, d.cy, d.radius) for d in _doors(model, v)]
+    out: list[tuple] = [(_DOOR, d.cx, d.cy, d.radius) for d in model.doors_at[v]]
     out += [(_ALONG_X if w.axis == "h" else _ALONG_Y, w.lo, w.hi, w.at)
             for w in _portals(model, v)]
     out += [(_ROBOT, o[0], o[1], 0.0) for o in others]

@@ -44,9 +44,9 @@ def exit_point(model: Model, dv: int, sv: int, bodies,
                toward: tuple[float, float] | None = None) -> tuple[float, float] | None:
     """Where a TraverseDoor from door vertex dv into sector sv ends: EXIT_BEYOND past the
     disc along the door's normal, slid across the door's width (nearest the centre line
-    first), then turned off the normal (`_EXIT_TURNS`), to the first point where a robot
-    stands in sv (`standable`) without touching a body; None when there is no such
-    point (bodies block the exit, or the sector leaves no room beyond the disc).
+    first), or where no slide stands, turned off the normal (`_EXIT_TURNS`): the first
+    point where a robot stands in sv (`standable`) without touching a body; None when
+    there is no such point (bodies block the exit, or the sector leaves no room).
 
     `toward` (a robot's own controller only, never a replica): where the straight exit is
     no place to stand, the exit nearest that point of all that are. A robot that drove
@@ -54,18 +54,26 @@ def exit_point(model: Model, dv: int, sv: int, bodies,
     of where the first candidate lies, behind it, and into the disc again."""
     straight, points = _exits(model, dv, sv)
     rd = model.world.params.robot_diameter
-    fits = ((x, y) for x, y in points if all(math.hypot(x - b[0], y - b[1]) >= rd for b in bodies))
-    if toward is None or straight:
-        return next(fits, None)
-    return min(fits, key=lambda p: math.hypot(p[0] - toward[0], p[1] - toward[1]), default=None)
+    fits = [(i, p) for i, p in enumerate(points)
+            if all(math.hypot(p[0] - b[0], p[1] - b[1]) >= rd for b in bodies)]
+    if not fits:
+        return None
+    door = model.door_of(dv)
+    if toward is None or straight or \
+            math.hypot(toward[0] - door.cx, toward[1] - door.cy) <= door.radius:
+        return fits[0][1]  # (a goal inside the disc, as a FindDoor's, says no way on)
+    return min(fits, key=lambda f: (round(math.hypot(f[1][0] - toward[0],
+                                                     f[1][1] - toward[1]), 9), f[0]))[1]
 
 
 _EXITS: "weakref.WeakKeyDictionary[Model, dict]" = weakref.WeakKeyDictionary()
 
 
 def _exits(model: Model, dv: int, sv: int) -> tuple[bool, tuple[tuple[float, float], ...]]:
-    """Whether the straight exit stands, and every candidate exit that stands, in order
-    (the world's geometry alone: computed once per model, door and sector)."""
+    """Whether the straight exit stands, and the candidate exits that stand, in order:
+    the slides across the door's width, or where none of them stands, the turned points
+    (so where a straight exit stands, bodies close the exit as they did before there were
+    turns). The world's geometry alone: computed once per model, door and sector."""
     memo = _EXITS.setdefault(model, {})
     got = memo.get((dv, sv))
     if got is None:
@@ -79,8 +87,9 @@ def _exits(model: Model, dv: int, sv: int) -> tuple[bool, tuple[tuple[float, flo
         points = [(door.cx + nx * reach - ny * o, door.cy + ny * reach + nx * o) for o in slides]
         points += [(door.cx + reach * (nx * c - ny * s), door.cy + reach * (ny * c + nx * s))
                    for c, s in _EXIT_TURNS]
-        got = memo[(dv, sv)] = (standable(model, sv, dv, *points[0]),
-                                tuple(p for p in points if standable(model, sv, dv, *p)))
+        stand = [p for p in points[:_EXIT_SLIDE] if standable(model, sv, dv, *p)] or \
+            [p for p in points[_EXIT_SLIDE:] if standable(model, sv, dv, *p)]
+        got = memo[(dv, sv)] = (standable(model, sv, dv, *points[0]), tuple(stand))
     return got
 
 
@@ -95,8 +104,8 @@ def standable(model: Model, sv: int, dv: int, x: float, y: float) -> bool:
         return False
     for at, gap, axis, along in ((s.xmin, x - s.xmin, "v", y), (s.xmax, s.xmax - x, "v", y),
                                  (s.ymin, y - s.ymin, "h", x), (s.ymax, s.ymax - y, "h", x)):
-        if gap < m and not any(w.axis == axis and w.at == at and w.lo + m <= along <= w.hi - m
-                               for w in model.portals[sv]):
+        if gap < m and not any(w.axis == axis and abs(w.at - at) <= 1e-9
+                               and w.lo + m <= along <= w.hi - m for w in model.portals[sv]):
             return False
     own = model.door_of(dv)
     return all(d is own or math.hypot(x - d.cx, y - d.cy) >= d.radius + DISC_CLEAR

@@ -113,11 +113,14 @@ def test_a_robot_waiting_in_a_door_believed_closed_backs_out_to_the_side_it_came
         assert spot == exit_point(m, m.index["d"], m.index[side], [(1.0, 1.0), (5.0, 0.6)])
         assert park_spots(m, dataclasses.replace(st, beliefs=StageInput.initial(corridor).beliefs),
                           (WAIT, WAIT, WAIT))[2] is None
-    # a robot where that exit is keeps the backing robot off it
-    st = _stage(corridor, [Member.at(1, "c2", exit_point(m, m.index["d"], m.index["c2"], ())),
-                           Member.at(2, "d", (6.0, 1.8))], beliefs=closed)
-    spot = park_spots(m, st, (WAIT, WAIT))[2]
-    assert math.dist(spot, st.members[0].position) >= corridor.params.robot_diameter
+    # a robot a little off that exit: the backing robot slides past it; one on it: it waits
+    ex = exit_point(m, m.index["d"], m.index["c2"], ())
+    for dx, stays in ((0.5, False), (0.0, True)):
+        st = _stage(corridor, [Member.at(1, "c2", (ex[0] + dx, ex[1])),
+                               Member.at(2, "d", (6.0, 1.8))], beliefs=closed)
+        spot = park_spots(m, st, (WAIT, WAIT))[2]
+        assert (spot is None) == stays
+        assert stays or math.dist(spot, st.members[0].position) >= corridor.params.robot_diameter
 
 
 # ---- one side at a time through a door ----------------------------------------------

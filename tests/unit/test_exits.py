@@ -5,13 +5,17 @@ between two doors facing each other across a 1 m corridor, stage after stage).""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 
 import pytest
 
-from shared.core.contention import DISC_CLEAR, EXIT_BEYOND, WALL_CLEAR, exit_point, standable
+from shared.core.contention import (DISC_CLEAR, EXIT_BEYOND, WALL_CLEAR, edge_failures, exit_point,
+                                    standable)
 from shared.core.model import Model
+from shared.core.quant import qpos
+from shared.core.stage import Body, StageInput
 from shared.core.worldfile import load_world, parse_world
 from shared.core.worldgen import generate, generate_layout
 
@@ -137,3 +141,21 @@ def test_a_robot_leaves_a_door_it_ran_into_on_its_way_on_where_the_straight_exit
         else:
             assert first == east == west
             assert first == pytest.approx((d.cx, d.cy + d.radius + EXIT_BEYOND))
+
+
+def test_where_the_straight_exit_stands_a_body_on_the_exit_still_closes_the_door():
+    """The turns are for sectors with no room straight on, not a way round bodies: in the
+    paper office a body on a door's exit blocks both directions between the door and
+    that sector, as it did before the turns (the edge is left out, not tried and timed
+    out round a body the controller must keep 0.65 m from)."""
+    w = load_world("paper-office")
+    m = Model(w)
+    first = StageInput.initial(w)
+    for j, d in enumerate(w.doors):
+        for sid in d.sectors:
+            p = exit_point(m, m.n_sectors + j, m.index[sid], ())
+            others = [r.id for r in w.robots][1:]
+            stage = dataclasses.replace(first, members=first.members[:1],
+                                        bodies=(Body(others[0], qpos(p[0]), qpos(p[1])),))
+            blocked = {(a, b) for a, b, _ in edge_failures(w, stage, m)}
+            assert {(d.id, sid), (sid, d.id)} <= blocked, (d.id, sid)

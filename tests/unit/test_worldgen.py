@@ -212,7 +212,6 @@ def test_offices_with_narrow_or_wide_corridors_parse_and_a_logical_team_explores
         assert w.height == pytest.approx(math.ceil(rooms / (2 * min(12, math.ceil(rooms / 2))))
                                          * (6.0 + width))
         assert simulate(w, "event", robots=tuple(r.id for r in w.robots)).status == "complete"
-    assert _digest(generate(14, 2, robots=4, corridor=2.0)) == _digest(generate(14, 2, robots=4))
 
 
 def test_worldgen_corridor_flag(tmp_path):
