@@ -21,7 +21,7 @@ from shared.core.actions import Action
 from shared.core.contention import exit_point
 from shared.core.model import Model
 from shared.core.stage import StageInput
-from shared.core.world import Point, shared_wall
+from shared.core.world import Point
 
 __all__ = ["park_spots", "DOOR_CLEAR", "PORTAL_CLEAR", "ROBOT_CLEAR"]
 
@@ -69,19 +69,12 @@ def park_spots(model: Model, stage: StageInput, actions: tuple[Action, ...],
 
 
 def _back_out(model: Model, v: int, p: Point, others) -> Point | None:
-    """The exit point of door v on the side of p (None when others leave none)."""
-    d = model.door_of(v)
-    a, b = (model.world.sector(s) for s in d.sectors)
-    wall = shared_wall(a, b)
-    i = 1 if wall.axis == "h" else 0  # the coordinate across the wall
-    side = b if (p[i] - wall.at) * (b.centre[i] - wall.at) > 0.0 else a  # on the wall: a
-    pt = exit_point(model, v, model.index[side.id], others)
+    """The exit point of door v on the side of p (None when others leave none): into the
+    sector whose rim point of the door is the nearer (on the wall line, the first)."""
+    sides = [model.index[sid] for sid in model.door_of(v).sectors]
+    sv = min(sides, key=lambda s: math.dist(p, model.exit_point(v, s)))
+    pt = exit_point(model, v, sv, others)
     return None if pt is None else Point(*pt)
-
-
-def _portals(model: Model, v: int):
-    sec = model.sectors[v]
-    return [shared_wall(sec, model.sectors[j]) for j in model.succ[v] if not model.is_door(j)]
 
 
 def _inside(sec, x: float, y: float, r: float) -> bool:
@@ -96,7 +89,7 @@ def _keepouts(model: Model, v: int, others) -> list[tuple]:
     """Sector v's doors, open portals and the `others` as checks for `_keeps_out`."""
     out: list[tuple] = [(_DOOR, d.cx, d.cy, d.radius) for d in model.doors_at[v]]
     out += [(_ALONG_X if w.axis == "h" else _ALONG_Y, w.lo, w.hi, w.at)
-            for w in _portals(model, v)]
+            for w in model.portals[v]]
     out += [(_ROBOT, o[0], o[1], 0.0) for o in others]
     return out
 

@@ -18,8 +18,7 @@ import numpy as np
 
 from agent.behaviours import RAY_ANGLES
 from agent.controller import _BODY_MARGIN, _DISC_MARGIN, _LATTICE, _UNEXPECTED, _WALL_MARGIN, Controller
-from agent.parking import (_SIDE, _STEP, _WALL_WEIGHT, DOOR_CLEAR, PORTAL_CLEAR, ROBOT_CLEAR,
-                           _portals)
+from agent.parking import _SIDE, _STEP, _WALL_WEIGHT, DOOR_CLEAR, PORTAL_CLEAR, ROBOT_CLEAR
 from shared.core.actions import FD, Action
 from shared.core.model import INF, Model
 from shared.core.world import Point, World, wall_segments
@@ -237,7 +236,7 @@ def clearance(model: Model, v: int, pts: np.ndarray, r: float, others) -> np.nda
     m = np.minimum.reduce([x - sec.xmin, sec.xmax - x, y - sec.ymin, sec.ymax - y]) - r - _SIDE
     for d in model.doors_at[v]:
         m = np.minimum(m, np.hypot(x - d.cx, y - d.cy) - d.radius - r - DOOR_CLEAR)
-    for w in _portals(model, v):
+    for w in model.portals[v]:
         along, across = (x, y) if w.axis == "h" else (y, x)
         gap = np.hypot(np.clip(along, w.lo, w.hi) - along, across - w.at)
         m = np.minimum(m, gap - r - PORTAL_CLEAR)
